@@ -1,0 +1,36 @@
+# visforce: two commands on a fresh machine.
+#   make demo   bootstrap if needed, then run the paper-1 task in lockstep and write runs/<stamp>/
+#   make test   bootstrap if needed, then run the unit, node and integration tests
+SHELL := /bin/bash
+.DEFAULT_GOAL := help
+ENV := source scripts/env.sh &&
+PYTEST_ARGS ?=
+JOBS ?= 2
+
+.PHONY: help bootstrap build test test-unit lint format clean distclean
+
+help:
+	@echo "make demo | make test | make bootstrap | make lint | make format | make clean"
+
+bootstrap:
+	@scripts/bootstrap.sh
+
+build: bootstrap
+
+test: bootstrap
+	@$(ENV) python -m pytest -n $(JOBS) $(PYTEST_ARGS)
+
+test-unit: bootstrap
+	@$(ENV) python -m pytest -m unit $(PYTEST_ARGS)
+
+lint: bootstrap
+	@$(ENV) ruff check src test scripts && black --check -q src test scripts
+
+format: bootstrap
+	@$(ENV) black -q src test scripts && ruff check --fix -q src test scripts
+
+clean:
+	rm -rf build install log
+
+distclean: clean
+	rm -rf .venv

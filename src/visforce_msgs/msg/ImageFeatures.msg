@@ -1,0 +1,20 @@
+# Image-plane point features extracted from one camera frame.
+#
+# header.stamp    : capture time of the image the features come from (NOT the time the
+#                   tracker finished). Consumers compute latency as now - header.stamp.
+# header.frame_id : optical frame of the camera that took the image.
+
+std_msgs/Header header
+
+uint8 TRACKING=0   # every listed feature was found in this frame
+uint8 LOST=1       # the marker was not found (occluded, out of view); u/v are empty
+uint8 ERROR=2      # the frame could not be processed (bad encoding, size, step...); see reason
+uint8 status
+
+string reason               # human-readable cause when status != TRACKING, else ""
+
+uint32[] ids                # feature (marker/point) identifiers, one per feature
+float64[] u                 # [px] column coordinate, +right, origin at the top-left pixel corner
+float64[] v                 # [px] row coordinate, +down, origin at the top-left pixel corner
+float64 quality             # [0..1] detection confidence (1 = full, unoccluded marker)
+float64 processing_time_s   # [s] wall time spent on this frame inside the tracker
