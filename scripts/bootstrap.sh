@@ -40,7 +40,9 @@ changed=()
 for pkgdir in src/*/; do
   pkg="$(basename "$pkgdir")"
   [ -f "$pkgdir/package.xml" ] || continue
-  h="$(find "$pkgdir" -type f ! -name '*.pyc' ! -path '*/__pycache__/*' ! -path '*.egg-info*' -print0 \
+  extra=()
+  [ "$pkg" = visforce_tools ] && extra=(config)   # top-level config/ installs with visforce_tools
+  h="$(find "$pkgdir" "${extra[@]}" -type f ! -name '*.pyc' ! -path '*/__pycache__/*' ! -path '*.egg-info*' -print0 \
         | sort -z | xargs -0 sha256sum | sha256sum | cut -c1-16)"
   if [ -n "${FORCE_BUILD:-}" ] || [ ! -d "install/$pkg" ] || [ "$(cat "$STAMPS/$pkg" 2>/dev/null)" != "$h" ]; then
     changed+=("$pkg")

@@ -19,7 +19,9 @@ import numpy
 def main(venv: str) -> int:
     py_inc = sysconfig.get_paths()["include"]
     np_inc = numpy.get_include()
-    pat_np = re.compile(r"/opt/python/cp3\d+-cp3\d+/lib/python3\.\d+/site-packages/numpy/_core/include")
+    pat_np = re.compile(
+        r"/opt/python/cp3\d+-cp3\d+/lib/python3\.\d+/site-packages/numpy/_core/include"
+    )
     pat_py = re.compile(r"/opt/python/cp3\d+-cp3\d+/include/python3\.\d+")
     fixed = 0
     for path in pathlib.Path(venv, "share").rglob("*.cmake"):

@@ -14,7 +14,7 @@ uint8 status
 string reason               # human-readable cause when status != TRACKING, else ""
 
 uint32[] ids                # feature (marker/point) identifiers, one per feature
-float64[] u                 # [px] column coordinate, +right, origin at the top-left pixel corner
-float64[] v                 # [px] row coordinate, +down, origin at the top-left pixel corner
+float64[] u                 # [px] column coordinate, +right; pixel centres at integers, (0,0) = centre of top-left pixel
+float64[] v                 # [px] row coordinate, +down; same convention as u (OpenCV)
 float64 quality             # [0..1] detection confidence (1 = full, unoccluded marker)
 float64 processing_time_s   # [s] wall time spent on this frame inside the tracker

@@ -95,11 +95,15 @@ class RosTestEnv:
         kwargs.setdefault("stdout", subprocess.PIPE)
         kwargs.setdefault("stderr", subprocess.STDOUT)
         kwargs.setdefault("text", True)
-        proc = subprocess.Popen(cmd, env=kwargs.pop("env", self.env), start_new_session=True, **kwargs)
+        proc = subprocess.Popen(
+            cmd, env=kwargs.pop("env", self.env), start_new_session=True, **kwargs
+        )
         self._procs.append(proc)
         return proc
 
-    def run(self, cmd: list[str], timeout: float = 30.0, **kwargs: Any) -> subprocess.CompletedProcess:
+    def run(
+        self, cmd: list[str], timeout: float = 30.0, **kwargs: Any
+    ) -> subprocess.CompletedProcess:
         """Run a command to completion with this test's environment."""
         return subprocess.run(
             cmd, env=self.env, capture_output=True, text=True, timeout=timeout, **kwargs
