@@ -9,13 +9,12 @@ from __future__ import annotations
 
 import sys
 
-import rclpy
 import yaml
 from rclpy.node import Node
+from visforce_tools.node_main import run_node
 
 from visforce_msgs import msg as vmsg
 from visforce_msgs.srv import LoadTask
-from visforce_tools.node_main import run_node
 
 TYPES = [
     "ImageFeatures",
