@@ -33,7 +33,6 @@ setup(
     license="Apache-2.0",
     entry_points={
         "console_scripts": [
-
         ],
     },
 )

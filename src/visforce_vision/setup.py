@@ -11,7 +11,9 @@ def share(pattern: str) -> list[tuple[str, list[str]]]:
     out: dict[str, list[str]] = {}
     for path in glob.glob(pattern, recursive=True):
         if os.path.isfile(path):
-            out.setdefault(os.path.join("share", package_name, os.path.dirname(path)), []).append(path)
+            out.setdefault(os.path.join("share", package_name, os.path.dirname(path)), []).append(
+                path
+            )
     return sorted(out.items())
 
 
@@ -33,7 +35,9 @@ setup(
     license="Apache-2.0",
     entry_points={
         "console_scripts": [
-
+            "tracker = visforce_vision.tracker_node:main",
+            "tracker_offline = visforce_vision.offline:main",
+            "tracker_bench = visforce_vision.bench:main",
         ],
     },
 )

@@ -1,0 +1,116 @@
+"""ROS shell around :class:`visforce_vision.marker_tracker.MarkerTracker` (the 30 Hz process).
+
+Subscribes:
+  /camera/image_raw      sensor_msgs/Image       rgb8, bgr8 or mono8
+  /camera/camera_info    sensor_msgs/CameraInfo  kept for consumers; size checked against frames
+Publishes:
+  /tracker/features      visforce_msgs/ImageFeatures  one per frame; header = the image's
+                         header (capture stamp); status TRACKING/LOST/ERROR with reason,
+                         quality and per-frame processing time
+  /tracker/debug_image   sensor_msgs/Image (rgb8), only with ``debug_image: true``: the frame
+                         with the search window and the centroid drawn
+Every threshold is a parameter, tunable live (``visforce param set /tracker s_min 100``).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import cv2
+import numpy as np
+from rclpy.node import Node
+from rclpy.qos import QoSProfile
+from sensor_msgs.msg import CameraInfo, Image
+from visforce_tools.node_main import run_node
+from visforce_tools.params import P, declare
+
+from visforce_msgs.msg import ImageFeatures
+from visforce_vision.marker_tracker import ERROR, TRACKING, MarkerTracker, TrackerConfig, as_image
+
+PARAMS = [
+    P("h_lo", 170, "hue band start [0..179]; h_lo > h_hi wraps through 0 (red)", 0, 179),
+    P("h_hi", 10, "hue band end [0..179]", 0, 179),
+    P("s_min", 120, "minimum saturation [0..255]", 0, 255),
+    P("v_min", 120, "minimum value [0..255]", 0, 255),
+    P("mono_min", 200, "intensity threshold for mono8 frames", 0, 255),
+    P("weight_floor", 20, "chroma/intensity floor of the sub-pixel weights", 0, 254),
+    P("min_area", 6, "smallest marker blob [px]", 1, 100000),
+    P("roi_size", 64, "side of the search window around the last position [px]", 8, 4096),
+    P("expected_area_px", 0.0, "reference marker area for quality (0: learn) [px]", 0.0, 1e6),
+    P("marker_id", 0, "id published for the marker", 0, 2**31 - 1),
+    P("debug_image", False, "publish /tracker/debug_image"),
+]
+CONFIG_KEYS = {f for f in TrackerConfig.__dataclass_fields__}
+
+
+class TrackerNode(Node):
+    def __init__(self) -> None:
+        super().__init__("tracker")
+        self.p = declare(self, PARAMS, self._on_change)
+        self.tracker = MarkerTracker(TrackerConfig(**{k: self.p[k] for k in CONFIG_KEYS}))
+        qos = QoSProfile(depth=10)
+        self.pub = self.create_publisher(ImageFeatures, "tracker/features", qos)
+        self.pub_debug = self.create_publisher(Image, "tracker/debug_image", qos)
+        self.create_subscription(Image, "camera/image_raw", self._on_image, qos)
+        self.create_subscription(CameraInfo, "camera/camera_info", self._on_info, qos)
+        self.camera_info: CameraInfo | None = None
+        self.frames = 0
+
+    def _on_change(self, changed: dict[str, Any]) -> str | None:
+        cfg = {k: v for k, v in changed.items() if k in CONFIG_KEYS}
+        if cfg:
+            try:
+                self.tracker.reconfigure(**cfg)
+            except ValueError as exc:
+                return str(exc)
+        return None
+
+    def _on_info(self, msg: CameraInfo) -> None:
+        self.camera_info = msg
+
+    def _on_image(self, img: Image) -> None:
+        det = self.tracker.track(img.data, img.width, img.height, img.step, img.encoding)
+        self.frames += 1
+        out = ImageFeatures()
+        out.header = img.header
+        out.status, out.reason = det.status, det.reason
+        out.quality, out.processing_time_s = det.quality, det.processing_time_s
+        if det.status == TRACKING:
+            out.ids, out.u, out.v = [int(self.p["marker_id"])], [det.u], [det.v]
+        elif det.status == ERROR:
+            self.get_logger().warn(
+                f"/camera/image_raw frame rejected: {det.reason}", throttle_duration_sec=2.0
+            )
+        self.pub.publish(out)
+        if self.p["debug_image"] and det.status != ERROR:
+            self.pub_debug.publish(self._debug(img, det))
+
+    def _debug(self, img: Image, det: Any) -> Image:
+        frame = as_image(img.data, img.width, img.height, img.step, img.encoding)
+        if img.encoding == "mono8":
+            rgb = cv2.cvtColor(frame, cv2.COLOR_GRAY2RGB)
+        elif img.encoding == "bgr8":
+            rgb = cv2.cvtColor(frame, cv2.COLOR_BGR2RGB)
+        else:
+            rgb = np.array(frame)
+        x, y, w, h = det.roi
+        cv2.rectangle(rgb, (x, y), (x + w - 1, y + h - 1), (0, 255, 255), 1)
+        if det.status == TRACKING:
+            c = (int(round(det.u * 16)), int(round(det.v * 16)))
+            cv2.drawMarker(rgb, (c[0] >> 4, c[1] >> 4), (0, 255, 0), cv2.MARKER_CROSS, 15, 1)
+        text = f"{det.status_name} q={det.quality:.2f} {det.processing_time_s * 1e3:.2f} ms"
+        cv2.putText(rgb, text, (8, 20), cv2.FONT_HERSHEY_SIMPLEX, 0.5, (255, 255, 255), 1)
+        out = Image()
+        out.header = img.header
+        out.height, out.width, out.encoding, out.step = (
+            rgb.shape[0],
+            rgb.shape[1],
+            "rgb8",
+            rgb.shape[1] * 3,
+        )
+        out.data = rgb.tobytes()
+        return out
+
+
+def main(args: list[str] | None = None) -> int:
+    return run_node(TrackerNode, args)
