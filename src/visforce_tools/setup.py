@@ -15,6 +15,18 @@ def share(pattern: str) -> list[tuple[str, list[str]]]:
     return sorted(out.items())
 
 
+def share_tree(src_root: str, dest: str) -> list[tuple[str, list[str]]]:
+    """Install every file under src_root (relative to this directory) into share/<pkg>/dest/,
+    keeping sub-directories: used for the repository's top-level config/ directory."""
+    out: dict[str, list[str]] = {}
+    for path in glob.glob(os.path.join(src_root, "**", "*"), recursive=True):
+        if os.path.isfile(path):
+            sub = os.path.relpath(os.path.dirname(path), src_root)
+            target = os.path.normpath(os.path.join("share", package_name, dest, sub))
+            out.setdefault(target, []).append(path)
+    return sorted(out.items())
+
+
 setup(
     name=package_name,
     version="0.1.0",
@@ -24,7 +36,8 @@ setup(
         ("share/" + package_name, ["package.xml"]),
     ]
     + share("models/**/*")
-    + share("launch/**/*"),
+    + share("launch/**/*")
+    + share_tree("../../config", "config"),
     install_requires=["setuptools"],
     zip_safe=True,
     maintainer="visforce developers",

@@ -10,7 +10,7 @@ from them, with the same behaviour and file formats:
     visforce bag record | play | info
     visforce report BAG ...
 
-Each sub-command lives in its own module exposing ``add_parser(subparsers)``; the module is
+Each sub-command lives in its own module exposing ``main(argv) -> int``; the module is
 imported only when needed so that ``visforce run`` starts fast.
 """
 
