@@ -14,10 +14,10 @@ from pathlib import Path
 
 import pytest
 import yaml
-from visforce_tools.launch_yaml import LaunchError, load, render_param_value
-from visforce_tools.testing import Collector, RosTestEnv, wait_for
 
 from visforce_tools import ament, launch, launch_yaml, run
+from visforce_tools.launch_yaml import LaunchError, load, render_param_value
+from visforce_tools.testing import Collector, RosTestEnv, wait_for
 
 ROOT = Path(__file__).resolve().parents[1]
 LAUNCH_FILE = ROOT / "config" / "launch" / "talker_listener.launch.yaml"

@@ -7,10 +7,10 @@ from pathlib import Path
 
 import pytest
 from rclpy.qos import QoSProfile, ReliabilityPolicy
-from visforce_tools.testing import Collector, wait_for
 
 from visforce_msgs import msg as vmsg
 from visforce_msgs.srv import LoadTask
+from visforce_tools.testing import Collector, wait_for
 
 PEER = str(Path(__file__).parent / "peers" / "echo_peer.py")
 

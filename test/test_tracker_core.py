@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+
 from visforce_vision.marker_tracker import (
     ERROR,
     LOST,

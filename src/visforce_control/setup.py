@@ -11,7 +11,9 @@ def share(pattern: str) -> list[tuple[str, list[str]]]:
     out: dict[str, list[str]] = {}
     for path in glob.glob(pattern, recursive=True):
         if os.path.isfile(path):
-            out.setdefault(os.path.join("share", package_name, os.path.dirname(path)), []).append(path)
+            out.setdefault(os.path.join("share", package_name, os.path.dirname(path)), []).append(
+                path
+            )
     return sorted(out.items())
 
 
@@ -29,10 +31,9 @@ setup(
     zip_safe=True,
     maintainer="visforce developers",
     maintainer_email="dev@visforce.invalid",
-    description="Adaptive visual position/force control (Dean-Leon et al.), trajectory designer, and the visual-servo library (IBVS, PBVS, 2.5D VS, SIPVS).",
+    description="Adaptive visual position/force control, trajectory designer, visual servoing.",
     license="Apache-2.0",
     entry_points={
-        "console_scripts": [
-        ],
+        "console_scripts": [],
     },
 )

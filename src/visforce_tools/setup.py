@@ -11,7 +11,9 @@ def share(pattern: str) -> list[tuple[str, list[str]]]:
     out: dict[str, list[str]] = {}
     for path in glob.glob(pattern, recursive=True):
         if os.path.isfile(path):
-            out.setdefault(os.path.join("share", package_name, os.path.dirname(path)), []).append(path)
+            out.setdefault(os.path.join("share", package_name, os.path.dirname(path)), []).append(
+                path
+            )
     return sorted(out.items())
 
 
@@ -42,7 +44,7 @@ setup(
     zip_safe=True,
     maintainer="visforce developers",
     maintainer_email="dev@visforce.invalid",
-    description="ROS 2-style command line for this workspace (run, launch, topic, param, bag), rosbag2 MCAP recorder and player, reports, and the test harness.",
+    description="ROS 2-style CLI (run, launch, topic, param, bag), reports, test harness.",
     license="Apache-2.0",
     entry_points={
         "console_scripts": [

@@ -31,7 +31,7 @@ setup(
     zip_safe=True,
     maintainer="visforce developers",
     maintainer_email="dev@visforce.invalid",
-    description="30 Hz image-feature tracking for the fixed camera (tool-tip marker) and the eye-in-hand target.",
+    description="30 Hz image-feature tracking for the fixed camera.",
     license="Apache-2.0",
     entry_points={
         "console_scripts": [

@@ -1,1 +1,1 @@
-"""Adaptive visual position/force control (Dean-Leon et al.), trajectory designer, and the visual-servo library (IBVS, PBVS, 2.5D VS, SIPVS)."""
+"""Adaptive visual position/force control, trajectory designer, visual-servo library."""

@@ -1,1 +1,1 @@
-"""ROS 2-style command line for this workspace (run, launch, topic, param, bag), rosbag2 MCAP recorder and player, reports, and the test harness."""
+"""ROS 2-style CLI (run, launch, topic, param, bag), recorder, reports, test harness."""

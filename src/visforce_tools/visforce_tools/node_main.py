@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import signal
 import sys
+import traceback
 from collections.abc import Callable
 
 import rclpy
@@ -30,7 +31,12 @@ def run_node(factory: Callable[[], Node], args: list[str] | None = None) -> int:
         pass
     except Exception as exc:  # a node that dies says why, and exits non-zero
         name = node.get_name() if node is not None else getattr(factory, "__name__", "node")
-        print(f"[{name}] fatal: {type(exc).__name__}: {exc}", file=sys.stderr)
+        where = traceback.extract_tb(exc.__traceback__)[-1]
+        print(
+            f"[{name}] fatal: {type(exc).__name__}: {exc} "
+            f"({where.filename.rsplit('/', 1)[-1]}:{where.lineno})",
+            file=sys.stderr,
+        )
         code = 1
     finally:
         if node is not None:

@@ -58,9 +58,9 @@ class P:
     def check(self, value: Any) -> str | None:
         """None if ``value`` is acceptable, else a reason naming the parameter and value."""
         values = list(value) if isinstance(value, list | tuple) else [value]
-        if self.length is not None and isinstance(self.default, list | tuple):
-            if len(values) != self.length:
-                return f"{self.name}: expected {self.length} values, got {len(values)}"
+        is_array = isinstance(self.default, list | tuple)
+        if self.length is not None and is_array and len(values) != self.length:
+            return f"{self.name}: expected {self.length} values, got {len(values)}"
         if self.choices is not None and value not in self.choices:
             return f"{self.name}: '{value}' is not one of {', '.join(self.choices)}"
         for v in values:

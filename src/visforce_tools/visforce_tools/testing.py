@@ -19,7 +19,7 @@ from typing import Any
 
 import rclpy
 from rclpy.context import Context
-from rclpy.executors import MultiThreadedExecutor
+from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 
 # Fast DDS maps a domain to UDP ports 7400 + 250*id; ids above 232 overflow. We use 1..200,
@@ -60,7 +60,7 @@ class RosTestEnv:
         self.domain_id = domain_id
         self.context = Context()
         rclpy.init(context=self.context, domain_id=domain_id)
-        self.executor = MultiThreadedExecutor(num_threads=2, context=self.context)
+        self.executor = SingleThreadedExecutor(context=self.context)
         self._thread = threading.Thread(target=self._spin, daemon=True)
         self._thread.start()
         self._nodes: list[Node] = []

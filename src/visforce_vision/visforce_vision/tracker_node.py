@@ -21,10 +21,10 @@ import numpy as np
 from rclpy.node import Node
 from rclpy.qos import QoSProfile
 from sensor_msgs.msg import CameraInfo, Image
-from visforce_tools.node_main import run_node
-from visforce_tools.params import P, declare
 
 from visforce_msgs.msg import ImageFeatures
+from visforce_tools.node_main import run_node
+from visforce_tools.params import P, declare
 from visforce_vision.marker_tracker import ERROR, TRACKING, MarkerTracker, TrackerConfig, as_image
 
 PARAMS = [
