@@ -11,10 +11,10 @@ import sys
 
 import yaml
 from rclpy.node import Node
-from visforce_tools.node_main import run_node
 
 from visforce_msgs import msg as vmsg
 from visforce_msgs.srv import LoadTask
+from visforce_tools.node_main import run_node
 
 TYPES = [
     "ImageFeatures",
