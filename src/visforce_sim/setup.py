@@ -11,7 +11,9 @@ def share(pattern: str) -> list[tuple[str, list[str]]]:
     out: dict[str, list[str]] = {}
     for path in glob.glob(pattern, recursive=True):
         if os.path.isfile(path):
-            out.setdefault(os.path.join("share", package_name, os.path.dirname(path)), []).append(path)
+            out.setdefault(os.path.join("share", package_name, os.path.dirname(path)), []).append(
+                path
+            )
     return sorted(out.items())
 
 
@@ -29,11 +31,12 @@ setup(
     zip_safe=True,
     maintainer="visforce developers",
     maintainer_email="dev@visforce.invalid",
-    description="MuJoCo simulation of the constrained-robot station: 2-DOF direct-drive arm, steel wall, JR3 wrench sensor, fixed camera, LuGre joint friction.",
+    description="MuJoCo constrained-robot station (arm, wall, JR3, camera, LuGre).",
     license="Apache-2.0",
     entry_points={
         "console_scripts": [
-
+            "sim = visforce_sim.sim_node:main",
+            "echo_controller = visforce_sim.echo_controller:main",
         ],
     },
 )

@@ -1,1 +1,1 @@
-"""MuJoCo simulation of the constrained-robot station: 2-DOF direct-drive arm, steel wall, JR3 wrench sensor, fixed camera, LuGre joint friction."""
+"""MuJoCo simulation of the constrained-robot station (arm, wall, JR3, camera, LuGre)."""

@@ -1,0 +1,38 @@
+# visforce_sim: the constrained-robot station (Dean-Leon et al. section X), simulated in MuJoCo.
+# Every value is a ROS parameter of the `sim` node; ranges are enforced by the node.
+sim:
+  ros__parameters:
+    clock_mode: lockstep          # lockstep | realtime
+    seed: 0                       # noise, JR3 bias; same seed + same commands = same run
+    max_duration_s: 0.0           # stop stepping after this sim time (0 = run forever)
+    initial_q: [-2.0866, 2.3787]  # [rad] tip in free space at (u, v) = (230, 100) px
+    publish_ground_truth: true    # /sim/ground_truth, for tests and reports only
+
+    lockstep:
+      command_timeout_s: 0.25     # [s wall] wait for the command answering a state; then safe torque
+      start_timeout_s: 10.0       # [s wall] wait this long for a controller before stepping alone
+    realtime:
+      command_timeout_s: 0.005    # [s] no fresh command for this long -> safe torque (5 ms)
+
+    camera:
+      enabled: true
+      rate_hz: 30.0               # [Hz] capture rate (one frame every 33 or 34 steps)
+      latency_s: 0.0              # [s] capture-to-publication delay (header.stamp = capture)
+
+    jr3:
+      noise_enabled: true
+      force_noise_std: 0.05       # [N] per force axis
+      torque_noise_std: 0.0025    # [N*m] per torque axis
+      bias_enabled: true
+      force_bias_max: 1.0         # [N] uniform random bias per axis at reset
+      torque_bias_max: 0.05       # [N*m]
+      filter_cutoff_hz: 0.0       # [Hz] optional 2nd-order low-pass on the JR3 output (0 = off)
+
+    lugre:
+      enabled: true
+
+    contact:
+      b_t: 2.0                    # [N*s/m] viscous tangential contact friction J^T B_t J q_dot
+
+    safe:
+      damping: [2.0, 0.5]         # [N*m*s/rad] safe torque = -damping * q_dot

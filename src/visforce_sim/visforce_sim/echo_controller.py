@@ -1,0 +1,47 @@
+"""A trivial controller for lockstep runs and benchmarks: answers every JointState at once.
+
+It publishes a JointEffortCommand whose stamp echoes the state, with a constant torque
+(parameter ``effort``, default zero) or, with ``damping`` > 0, -damping*q_dot. It is what the
+sim benchmark's real-time factor is measured against, and a way to check the sim by hand:
+    visforce run visforce_sim sim & visforce run visforce_sim echo_controller
+"""
+
+from __future__ import annotations
+
+from rclpy.node import Node
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import JointState
+
+from visforce_msgs.msg import JointEffortCommand
+from visforce_tools.node_main import run_node
+from visforce_tools.params import P, declare
+
+PARAMS = [
+    P("effort", [0.0, 0.0], "constant joint torque [N*m]", -10.0, 10.0, length=2),
+    P("damping", 0.0, "if > 0, command -damping*q_dot [N*m*s/rad]", 0.0, 100.0),
+]
+
+
+class EchoController(Node):
+    def __init__(self) -> None:
+        super().__init__("echo_controller")
+        self.p = declare(self, PARAMS)
+        qos = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
+        self.pub = self.create_publisher(JointEffortCommand, "joint_effort_cmd", qos)
+        self.create_subscription(JointState, "joint_states", self._on_state, qos)
+        self._cmd = JointEffortCommand()
+
+    def _on_state(self, js: JointState) -> None:
+        cmd = self._cmd
+        cmd.header.stamp = js.header.stamp
+        cmd.name = list(js.name)
+        d = self.p["damping"]
+        if d > 0.0 and len(js.velocity) == len(js.name):
+            cmd.effort = [-d * v for v in js.velocity]
+        else:
+            cmd.effort = [float(x) for x in self.p["effort"]]
+        self.pub.publish(cmd)
+
+
+def main(args: list[str] | None = None) -> int:
+    return run_node(EchoController, args)

@@ -1,0 +1,219 @@
+"""Sensor models of the station: quadrature encoders and the JR3 wrench sensor.
+
+Encoders (section X: "2048 pulse encoders", read by a Sensoray 626 quadrature interface):
+2048 lines x 4 edges = 8192 counts/rev, so q_meas = round(q / Delta) Delta with
+Delta = 2 pi / 8192 = 0.767 mrad. A real drive gives no velocity; the simulator reports the
+backward difference of successive encoder readings over the control period (a multiple of
+Delta / dt = 0.767 rad/s at 1 kHz) and leaves filtering to the controller (the paper: Euler
+difference then a 2nd-order Butterworth at 20 Hz).
+
+JR3 67M25A-140-200N12 (six-axis, 67 mm, rated 200 N / 12 N m): the reading is the MuJoCo
+``force`` / ``torque`` sensors at the sensor site (the wrench link 2 exerts on the probe, in the
+sensor frame, which turns with link 2), plus
+  - a constant bias per axis, uniform in +-1 N (forces) and +-0.05 N m (torques), drawn at
+    reset (a JR3 is zeroed before contact, as in practice),
+  - white Gaussian noise, sigma 0.05 N per force axis and 0.0025 N m per torque axis,
+  - saturation at +-200 N and +-12 N m (the sensor's rated range),
+  - optionally a 2nd-order Butterworth low-pass (the JR3 DSP's filters), cutoff in Hz,
+    per-sample, direct-form II transposed, started at steady state on the first sample.
+Order: true + bias + noise -> saturation -> filter. Every effect can be switched off.
+Randomness comes from the numpy Generator passed in, so a seed fixes the whole sequence.
+
+Nothing here imports rclpy.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+
+class Encoders:
+    """Quadrature encoders on n joints with backward-difference velocity.
+
+    Args:
+        counts_per_rev: counts per revolution after x4 decoding (8192 = 2048 ppr x 4).
+        n: number of joints.
+    """
+
+    def __init__(self, counts_per_rev: int = 8192, n: int = 2) -> None:
+        if not (isinstance(counts_per_rev, int) and counts_per_rev > 0):
+            raise ValueError(
+                f"encoder_counts_per_rev must be a positive int, got {counts_per_rev!r}"
+            )
+        self.counts_per_rev = counts_per_rev
+        #: [rad] quantisation step Delta = 2 pi / counts_per_rev
+        self.delta = 2.0 * math.pi / counts_per_rev
+        self.q = np.zeros(n)
+        self.q_dot = np.zeros(n)
+        self._prev = np.zeros(n)
+
+    def quantise(self, q: np.ndarray) -> np.ndarray:
+        """[rad] round(q / Delta) Delta (new array)."""
+        return np.rint(np.asarray(q, float) / self.delta) * self.delta
+
+    def reset(self, q: np.ndarray) -> None:
+        """Read the encoders at q, with zero velocity."""
+        self.q[:] = self.quantise(q)
+        self._prev[:] = self.q
+        self.q_dot[:] = 0.0
+
+    def update(self, q: np.ndarray, dt: float) -> None:
+        """Read the encoders at q; velocity = (q_meas - previous q_meas) / dt."""
+        self._prev[:] = self.q
+        np.divide(q, self.delta, out=self.q)
+        np.rint(self.q, out=self.q)
+        self.q *= self.delta
+        np.subtract(self.q, self._prev, out=self.q_dot)
+        self.q_dot /= dt
+
+
+@dataclass(frozen=True)
+class JR3Params:
+    """JR3 67M25A-140-200N12 model parameters (see module doc).
+
+    Attributes:
+        noise_enabled: add white Gaussian noise.
+        force_noise_std: [N] per force axis (>= 0).
+        torque_noise_std: [N m] per torque axis (>= 0).
+        bias_enabled: add a constant random bias drawn at reset.
+        force_bias_max: [N] bias uniform in +-force_bias_max per force axis (>= 0).
+        torque_bias_max: [N m] bias uniform in +-torque_bias_max per torque axis (>= 0).
+        saturation_enabled: clip to the rated range.
+        force_limit: [N] rated force range, 200.
+        torque_limit: [N m] rated moment range, 12.
+        filter_cutoff_hz: [Hz] 2nd-order Butterworth low-pass cutoff; 0 = no filter. Must be
+            below the Nyquist frequency of the control period.
+    """
+
+    noise_enabled: bool = True
+    force_noise_std: float = 0.05
+    torque_noise_std: float = 0.0025
+    bias_enabled: bool = True
+    force_bias_max: float = 1.0
+    torque_bias_max: float = 0.05
+    saturation_enabled: bool = True
+    force_limit: float = 200.0
+    torque_limit: float = 12.0
+    filter_cutoff_hz: float = 0.0
+
+    def validate(self, prefix: str = "jr3", dt: float = 0.001) -> None:
+        """Raise ValueError naming the first field that is malformed or out of range."""
+        for key in ("noise_enabled", "bias_enabled", "saturation_enabled"):
+            if not isinstance(getattr(self, key), bool):
+                raise ValueError(f"{prefix}.{key} must be a bool, got {getattr(self, key)!r}")
+        for key in ("force_noise_std", "torque_noise_std", "force_bias_max", "torque_bias_max"):
+            v = getattr(self, key)
+            if not (math.isfinite(v) and v >= 0):
+                raise ValueError(f"{prefix}.{key} must be finite and >= 0, got {v!r}")
+        for key in ("force_limit", "torque_limit"):
+            v = getattr(self, key)
+            if not (math.isfinite(v) and v > 0):
+                raise ValueError(f"{prefix}.{key} must be finite and > 0, got {v!r}")
+        fc = self.filter_cutoff_hz
+        nyquist = 0.5 / dt
+        if not (math.isfinite(fc) and 0 <= fc < nyquist):
+            raise ValueError(
+                f"{prefix}.filter_cutoff_hz must be in [0, {nyquist:g}) Hz (0 = off), got {fc!r}"
+            )
+
+
+class Butterworth2:
+    """2nd-order Butterworth low-pass on a vector signal, one sample at a time (DF-II-T).
+
+    Coefficients come from ``scipy.signal.butter(2, cutoff, fs=1/dt)``; the state starts at the
+    steady state of the first sample, so a constant input passes through unchanged.
+    """
+
+    def __init__(self, cutoff_hz: float, dt: float, n: int) -> None:
+        from scipy.signal import butter
+
+        b, a = butter(2, cutoff_hz, btype="low", fs=1.0 / dt)
+        self.b0, self.b1, self.b2 = (float(x / a[0]) for x in b)
+        self.a1, self.a2 = float(a[1] / a[0]), float(a[2] / a[0])
+        self._s1 = np.zeros(n)
+        self._s2 = np.zeros(n)
+        self._tmp = np.zeros(n)
+        self._started = False
+
+    def reset(self) -> None:
+        """Forget the state; the next sample initialises it."""
+        self._started = False
+
+    def __call__(self, x: np.ndarray, out: np.ndarray) -> np.ndarray:
+        """Filter one sample x (n,) into out (n,); returns out."""
+        if not self._started:
+            # steady state for constant input x: y = x
+            self._s2[:] = x
+            self._s2 *= self.b2 - self.a2
+            np.multiply(x, self.b1 - self.a1, out=self._s1)
+            self._s1 += self._s2
+            self._started = True
+        # y = b0 x + s1 ; s1 = b1 x - a1 y + s2 ; s2 = b2 x - a2 y
+        np.multiply(x, self.b0, out=self._tmp)
+        self._tmp += self._s1
+        np.multiply(x, self.b1, out=self._s1)
+        self._s1 += self._s2
+        self._s1 -= self.a1 * self._tmp
+        np.multiply(x, self.b2, out=self._s2)
+        self._s2 -= self.a2 * self._tmp
+        out[:] = self._tmp
+        return out
+
+
+class JR3:
+    """The wrench sensor: bias, noise, saturation, optional low-pass (see module doc).
+
+    Attributes:
+        bias: (6,) the bias drawn at the last reset (zeros if disabled).
+        wrench: (6,) last reading [fx, fy, fz, tx, ty, tz] in the sensor frame.
+        saturated: (6,) bool, which axes were clipped at the last reading.
+    """
+
+    def __init__(self, params: JR3Params | None = None, dt: float = 0.001) -> None:
+        self.params = params if params is not None else JR3Params()
+        self.params.validate(dt=dt)
+        p = self.params
+        self.dt = dt
+        self._std = np.array([p.force_noise_std] * 3 + [p.torque_noise_std] * 3)
+        self._bias_max = np.array([p.force_bias_max] * 3 + [p.torque_bias_max] * 3)
+        self._limit = np.array([p.force_limit] * 3 + [p.torque_limit] * 3)
+        self._filter = (
+            Butterworth2(p.filter_cutoff_hz, dt, 6) if p.filter_cutoff_hz > 0.0 else None
+        )
+        self.bias = np.zeros(6)
+        self.wrench = np.zeros(6)
+        self.saturated = np.zeros(6, dtype=bool)
+        self._noise = np.zeros(6)
+        self._raw = np.zeros(6)
+        self._rng = np.random.default_rng(0)
+
+    def reset(self, rng: np.random.Generator) -> None:
+        """Draw a new bias from rng (kept for the noise too) and reset the filter."""
+        self._rng = rng
+        if self.params.bias_enabled:
+            self.bias[:] = rng.uniform(-1.0, 1.0, 6) * self._bias_max
+        else:
+            self.bias[:] = 0.0
+        if self._filter is not None:
+            self._filter.reset()
+        self.saturated[:] = False
+
+    def measure(self, true_wrench: np.ndarray) -> np.ndarray:
+        """One reading from the true (6,) wrench; returns this object's ``wrench`` buffer."""
+        raw = self._raw
+        np.add(true_wrench, self.bias, out=raw)
+        if self.params.noise_enabled:
+            self._rng.standard_normal(out=self._noise)
+            self._noise *= self._std
+            raw += self._noise
+        if self.params.saturation_enabled:
+            np.greater(np.abs(raw), self._limit, out=self.saturated)
+            np.clip(raw, -self._limit, self._limit, out=raw)
+        if self._filter is not None:
+            self._filter(raw, self.wrench)
+        else:
+            self.wrench[:] = raw
+        return self.wrench

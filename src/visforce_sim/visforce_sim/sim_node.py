@@ -1,0 +1,449 @@
+"""ROS shell around :class:`visforce_sim.station.Station`: the constrained-robot station.
+
+Publishes (stamped with the time of the step they describe):
+  /clock                 rosgraph_msgs/Clock                   every step, lockstep mode only
+  /joint_states          sensor_msgs/JointState                1 kHz, position from the encoders
+  /jr3/wrench            geometry_msgs/WrenchStamped           1 kHz, JR3 sensor frame `jr3`
+  /camera/image_raw      sensor_msgs/Image                     30 Hz rgb8 640x480, stamp = capture
+  /camera/camera_info    sensor_msgs/CameraInfo                with every image, same header
+  /sim/ground_truth      visforce_msgs/ConstrainedGroundTruth  1 kHz (tests and reports only)
+Subscribes:
+  /joint_effort_cmd      visforce_msgs/JointEffortCommand      header.stamp = state it answers
+Services:
+  /sim/reset             std_srvs/Trigger                      back to the initial state
+
+Clocks (parameter ``clock_mode``):
+  lockstep  the sim publishes state k (stamp k ms) and advances one 1 ms step when the command
+            whose stamp equals state k's arrives. No answer within
+            ``lockstep.command_timeout_s`` of wall time -> the safe torque, one counted timeout,
+            and the sim steps on the wall clock in that safe state until a controller answers
+            again (an answer to any of the last 50 states resumes lockstep), so a dead
+            controller never hangs it.
+  realtime  the sim steps on absolute 1 ms wall-clock deadlines and holds the last command
+            (zero-order hold); no valid command for ``realtime.command_timeout_s`` -> safe torque.
+Rendering runs on its own thread with its own MjData, so it never stalls the physics; in
+lockstep the frame is published ``camera.latency_s`` after capture, waiting for the render if
+needed (deterministic); in realtime as soon as it is rendered and the latency has passed.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from concurrent.futures import Future, ThreadPoolExecutor
+from typing import Any
+
+import numpy as np
+from builtin_interfaces.msg import Time
+from geometry_msgs.msg import WrenchStamped
+from rclpy.node import Node
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import CameraInfo, Image, JointState
+from std_srvs.srv import Trigger
+
+from visforce_msgs.msg import ConstrainedGroundTruth, JointEffortCommand
+from visforce_sim.station import CameraRenderer, Station, StationConfig
+from visforce_sim.watchdog import Watchdog, WatchdogConfig
+from visforce_tools.node_main import run_node
+from visforce_tools.params import P, declare
+
+NS_PER_STEP = 1_000_000  # 1 ms physics / control period
+DT = 1e-3
+RESYNC_WINDOW_NS = 50 * NS_PER_STEP  # degraded lockstep: answers this recent resume lockstep
+
+PARAMS = [
+    P("clock_mode", "lockstep", "lockstep or realtime", choices=("lockstep", "realtime")),
+    P("seed", 0, "random seed for sensor noise and JR3 bias", 0, 2**31 - 1),
+    P("max_duration_s", 0.0, "stop stepping at this sim time (0: never) [s]", 0.0, 1e6),
+    P(
+        "initial_q",
+        [-2.0866, 2.3787],
+        "joint positions at start and reset [rad]",
+        -3.2,
+        3.2,
+        length=2,
+    ),
+    P("publish_ground_truth", True, "publish /sim/ground_truth (tests and reports only)"),
+    P("lockstep.command_timeout_s", 0.25, "wall wait for the answering command [s]", 1e-3, 60.0),
+    P(
+        "lockstep.start_timeout_s",
+        10.0,
+        "wall wait for a first command before stepping [s]",
+        0.0,
+        600.0,
+    ),
+    P(
+        "lockstep.wait_for_subscribers",
+        1,
+        "start once /joint_states has this many subscribers",
+        0,
+        100,
+    ),
+    P(
+        "realtime.command_timeout_s",
+        0.005,
+        "command age that triggers the safe torque [s]",
+        1e-3,
+        1.0,
+    ),
+    P("camera.enabled", True, "render and publish camera frames"),
+    P("camera.rate_hz", 30.0, "camera frame rate [Hz]", 1.0, 120.0),
+    P("camera.latency_s", 0.0, "capture-to-publication delay [s]", 0.0, 0.5),
+    P("jr3.noise_enabled", True, "Gaussian noise on the JR3 output"),
+    P("jr3.force_noise_std", 0.05, "JR3 force noise std per axis [N]", 0.0, 10.0),
+    P("jr3.torque_noise_std", 0.0025, "JR3 torque noise std per axis [N*m]", 0.0, 1.0),
+    P("jr3.bias_enabled", True, "random constant JR3 bias drawn at reset"),
+    P("jr3.force_bias_max", 1.0, "JR3 force bias bound per axis [N]", 0.0, 50.0),
+    P("jr3.torque_bias_max", 0.05, "JR3 torque bias bound per axis [N*m]", 0.0, 5.0),
+    P("jr3.filter_cutoff_hz", 0.0, "JR3 2nd-order low-pass cutoff (0: off) [Hz]", 0.0, 450.0),
+    P("lugre.enabled", True, "LuGre dynamic friction at both joints, eq. (29)"),
+    P("contact.b_t", 2.0, "viscous tangential contact friction B_t [N*s/m]", 0.0, 1000.0),
+    P(
+        "safe.damping",
+        [2.0, 0.5],
+        "safe torque damping per joint [N*m*s/rad]",
+        0.0,
+        100.0,
+        length=2,
+    ),
+]
+RESTART_ONLY = {"clock_mode", "camera.enabled"}
+
+
+def stamp_of(ns: int) -> Time:
+    return Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
+
+
+class SimNode(Node):
+    def __init__(self) -> None:
+        super().__init__("sim")
+        self.p = declare(self, PARAMS, self._on_param_change)
+        self.lockstep = self.p["clock_mode"] == "lockstep"
+        self._lock = threading.Lock()
+        self._make_station()
+
+        reliable = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
+        self.pub_clock = self.create_publisher(Clock, "/clock", reliable)
+        self.pub_js = self.create_publisher(JointState, "joint_states", reliable)
+        self.pub_wrench = self.create_publisher(WrenchStamped, "jr3/wrench", reliable)
+        self.pub_gt = self.create_publisher(ConstrainedGroundTruth, "sim/ground_truth", reliable)
+        self.pub_img = self.create_publisher(Image, "camera/image_raw", QoSProfile(depth=10))
+        self.pub_info = self.create_publisher(
+            CameraInfo, "camera/camera_info", QoSProfile(depth=10)
+        )
+        self._sub_cmd = self.create_subscription(
+            JointEffortCommand, "joint_effort_cmd", self._on_command, reliable
+        )
+        self.create_service(Trigger, "sim/reset", self._on_reset)
+
+        # reusable messages (the 1 kHz path allocates little)
+        self._js = JointState(name=list(self.station.joint_names))
+        self._w = WrenchStamped()
+        self._w.header.frame_id = "jr3"
+
+        self._render_pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="render")
+        self._renderer = CameraRenderer(self.station) if self.p["camera.enabled"] else None
+        self._info = self._camera_info_msg()
+        self.lateness: list[float] = []  # realtime: lateness of each step [s]
+
+        self._t_created = time.monotonic()
+        self._graph_ready_at: float | None = None
+        self._first_published = False
+        if self.lockstep:
+            self._timer = self.create_timer(0.002, self._lockstep_watch)
+        else:
+            self._rt_thread = threading.Thread(target=self._realtime_loop, daemon=True)
+            self._rt_thread.start()
+        self.get_logger().info(
+            f"station ready: {self.p['clock_mode']} clock, camera "
+            f"{'on' if self._renderer else 'off'}, LuGre "
+            f"{'on' if self.p['lugre.enabled'] else 'off'}, seed {self.p['seed']}"
+        )
+
+    # ---- configuration --------------------------------------------------------------------
+    def _make_station(self) -> None:
+        """(Re)build the core from the current parameters (at start and on /sim/reset)."""
+        cfg = {k: v for k, v in self.p.items() if k.split(".")[0] in ("lugre", "jr3", "contact")}
+        cfg["initial_q"] = self.p["initial_q"]
+        self.station = Station(StationConfig.from_dict(cfg), seed=int(self.p["seed"]))
+        self.watchdog = Watchdog(
+            WatchdogConfig(
+                joint_names=tuple(self.station.joint_names),
+                timeout=float(self.p["realtime.command_timeout_s"]),
+                damping=tuple(self.p["safe.damping"]),
+                tau_limit=tuple(self.station.cfg.tau_limit),
+            )
+        )
+        self._k = 0  # step index of the state last published
+        self._answered = False  # lockstep: state k answered?
+        self._state_wall = time.monotonic()
+        self._started = False  # lockstep: a first command arrived (or start timeout passed)
+        self._degraded = False  # lockstep: no controller answering, stepping on wall time
+        self._stopped = False
+        self._pending: list[tuple[int, int, Future]] = []  # (publish step, capture ns, frame)
+
+    def _on_param_change(self, changed: dict[str, Any]) -> str | None:
+        fixed = RESTART_ONLY & changed.keys()
+        if fixed:
+            return f"{', '.join(sorted(fixed))}: only at start (restart the node to change it)"
+        try:  # station settings must form a valid config; they apply at the next /sim/reset
+            trial = {**self.p, **changed}
+            cfg = {
+                k: v for k, v in trial.items() if k.split(".")[0] in ("lugre", "jr3", "contact")
+            }
+            StationConfig.from_dict({**cfg, "initial_q": trial["initial_q"]})
+        except ValueError as exc:
+            return str(exc)
+        return None
+
+    # ---- stepping -------------------------------------------------------------------------
+    def _step(self, tau: np.ndarray) -> None:
+        """Advance one step with ``tau`` and publish the new state (caller holds the lock)."""
+        if self._stopped:
+            return
+        if self._renderer is not None and self._is_capture_step(self._k):
+            latency = int(round(self.p["camera.latency_s"] / DT))
+            frame = self._render_pool.submit(self._renderer.render, self.station.render_qpos())
+            self._pending.append((self._k + latency, self._now_ns(), frame))
+        self.station.step(tau)
+        self._k += 1
+        self._publish_frames()
+        self._publish_state()
+        if 0 < self.p["max_duration_s"] <= self.station.time + 1e-12:
+            self._stopped = True
+            self.get_logger().info(f"max_duration_s reached at t = {self.station.time:.3f} s")
+
+    def _is_capture_step(self, k: int) -> bool:
+        """A frame is captured at the first step of each camera period (33 or 34 steps)."""
+        rate = self.p["camera.rate_hz"]
+        return k == 0 or int(k * DT * rate + 1e-9) != int((k - 1) * DT * rate + 1e-9)
+
+    def _now_ns(self) -> int:
+        return self._k * NS_PER_STEP if self.lockstep else self.get_clock().now().nanoseconds
+
+    def _publish_state(self) -> None:
+        stamp = stamp_of(self._now_ns())
+        self._state_stamp = (stamp.sec, stamp.nanosec)
+        self._answered = False
+        self._state_wall = time.monotonic()
+        if self.lockstep:
+            self.pub_clock.publish(Clock(clock=stamp))
+        q, qd, tau = self.station.joint_state()
+        js = self._js
+        js.header.stamp = stamp
+        js.position, js.velocity, js.effort = q.tolist(), qd.tolist(), tau.tolist()
+        self.pub_js.publish(js)
+        f, t = self.station.wrench()
+        w = self._w
+        w.header.stamp = stamp
+        w.wrench.force.x, w.wrench.force.y, w.wrench.force.z = f.tolist()
+        w.wrench.torque.x, w.wrench.torque.y, w.wrench.torque.z = t.tolist()
+        self.pub_wrench.publish(w)
+        if self.p["publish_ground_truth"]:
+            self.pub_gt.publish(self._ground_truth_msg(stamp))
+
+    def _ground_truth_msg(self, stamp: Time) -> ConstrainedGroundTruth:
+        g = self.station.ground_truth()
+        m = ConstrainedGroundTruth()
+        m.header.stamp, m.header.frame_id = stamp, "base"
+        m.q, m.q_dot = g.q.tolist(), g.q_dot.tolist()
+        m.tip.x, m.tip.y, m.tip.z = g.tip.tolist()
+        m.marker_pixel = g.marker_pixel.tolist()
+        m.in_contact = bool(g.in_contact)
+        m.normal_force, m.tangential_force = float(g.normal_force), float(g.tangential_force)
+        m.penetration = float(g.penetration)
+        m.lugre_z, m.lugre_friction = g.lugre_z.tolist(), g.lugre_friction.tolist()
+        m.tau_applied = g.tau_applied.tolist()
+        m.watchdog_state = int(self.watchdog.state)
+        m.rejected_commands, m.timeouts = self.watchdog.rejected, self.watchdog.timeouts
+        return m
+
+    def _publish_frames(self) -> None:
+        while self._pending and self._pending[0][0] <= self._k:
+            _, capture_ns, future = self._pending[0]
+            if not self.lockstep and not future.done():
+                return  # realtime: latency = max(latency_s, render time)
+            self._pending.pop(0)
+            try:
+                frame = future.result(timeout=10.0)  # lockstep: wait, for determinism
+            except Exception as exc:  # a failed render loses a frame, never the sim
+                self.get_logger().error(f"camera render failed: {exc}", throttle_duration_sec=1.0)
+                continue
+            img = Image()
+            img.header.stamp, img.header.frame_id = stamp_of(capture_ns), "camera_optical"
+            img.height, img.width = frame.shape[0], frame.shape[1]
+            img.encoding, img.is_bigendian, img.step = "rgb8", 0, frame.shape[1] * 3
+            img.data = frame.tobytes()
+            self._info.header = img.header
+            self.pub_img.publish(img)
+            self.pub_info.publish(self._info)
+
+    def _camera_info_msg(self) -> CameraInfo:
+        ci = self.station.camera.camera_info
+        m = CameraInfo()
+        m.header.frame_id = "camera_optical"
+        m.width, m.height = int(ci["width"]), int(ci["height"])
+        m.distortion_model = ci["distortion_model"]
+        m.d, m.k, m.r, m.p = ci["d"], ci["k"], ci["r"], ci["p"]
+        return m
+
+    # ---- commands and watchdog ---------------------------------------------------------
+    def _on_command(self, msg: JointEffortCommand) -> None:
+        with self._lock:
+            if not self.lockstep:
+                if not self.watchdog.command(msg.name, msg.effort, time.monotonic()):
+                    self._log_rejected()
+                return
+            if (msg.header.stamp.sec, msg.header.stamp.nanosec) != self._state_stamp:
+                # Answers an older state: stale, ignored -- unless the sim is stepping alone
+                # (degraded) and the answer is recent: then the controller is back, resync.
+                age_ns = self._k * NS_PER_STEP - (
+                    msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+                )
+                if not (self._degraded and 0 < age_ns <= RESYNC_WINDOW_NS):
+                    return
+            if self._answered or self._stopped:
+                return
+            self._answered = True
+            ok, tau = self.watchdog.check(msg.name, msg.effort, self._true_qdot())
+            if not ok:
+                self._log_rejected()
+            if self._degraded:
+                self._degraded = False
+                self.get_logger().info("a controller answers again: lockstep resumed")
+            self._started = True
+            self._step(tau)
+
+    def _log_rejected(self) -> None:
+        self.get_logger().warn(
+            f"/joint_effort_cmd rejected ({self.watchdog.rejected} so far): "
+            f"{self.watchdog.reason}; applying the safe torque",
+            throttle_duration_sec=1.0,
+        )
+
+    def _true_qdot(self) -> np.ndarray:
+        """The drive's own velocity estimate, used by the safe damping torque."""
+        return np.array(self.station.data.qvel[:2])
+
+    def _safe_tau(self) -> np.ndarray:
+        return self.watchdog.safe_torque(self._true_qdot())
+
+    def _lockstep_start(self) -> bool:
+        """Before the first answer: publish state 0 once the graph is connected.
+
+        Waits until /joint_states has ``lockstep.wait_for_subscribers`` subscribers and
+        /joint_effort_cmd a publisher, then 0.2 s more so that both directions are matched,
+        and re-sends state 0 every second while nobody answers it. Returns True when
+        ``lockstep.start_timeout_s`` passed without an answer: then the sim steps alone.
+        """
+        now = time.monotonic()
+        timed_out = now - self._t_created > self.p["lockstep.start_timeout_s"]
+        if not self._first_published:
+            ready = (
+                self.pub_js.get_subscription_count() >= self.p["lockstep.wait_for_subscribers"]
+                and self._sub_cmd.get_publisher_count() > 0
+            )
+            if ready and self._graph_ready_at is None:
+                self._graph_ready_at = now
+            if timed_out or (
+                self._graph_ready_at is not None and now - self._graph_ready_at > 0.2
+            ):
+                self._publish_state()
+                self._first_published = True
+            return False
+        if timed_out:
+            return True
+        if now - self._state_wall > 1.0:
+            self._publish_state()  # state 0 again: its first copy found nobody listening
+        return False
+
+    def _lockstep_watch(self) -> None:
+        """Timer: when the controller misses a state, step in the safe state on wall time."""
+        with self._lock:
+            if self._stopped:
+                return
+            waited = time.monotonic() - self._state_wall
+            if not self._started:
+                if not self._lockstep_start():
+                    return
+                limit = 0.0  # nobody answered before the start timeout: step alone
+            elif self._degraded:
+                limit = DT
+            else:
+                limit = self.p["lockstep.command_timeout_s"]
+            if waited < limit:
+                return
+            if not self._degraded:
+                self.watchdog.timeout(
+                    f"timeout: no /joint_effort_cmd for t = {self.station.time:.3f} s "
+                    f"within {limit:.3f} s"
+                )
+                self.get_logger().warn(
+                    f"{self.watchdog.reason}: safe torque, stepping on the wall clock until "
+                    "a controller answers"
+                )
+            self._degraded, self._started = True, True
+            # one step per tick (2 ms): half real time, leaving a controller that comes back
+            # ~100 ms of wall time to answer one of the last 50 states and resume lockstep
+            self.watchdog.state = Watchdog.TIMEOUT
+            self._step(self._safe_tau())
+
+    def _realtime_loop(self) -> None:
+        """Absolute 1 ms deadlines on the wall clock; zero-order hold of the last command."""
+        next_t = time.monotonic()
+        while self.context.ok() and not self._stopped:
+            next_t += DT
+            delay = next_t - time.monotonic()
+            if delay > 0:
+                time.sleep(delay)
+            now = time.monotonic()
+            late = now - next_t
+            if late > 0.1:  # hopelessly behind (process suspended?): resynchronise
+                next_t = now
+            with self._lock:
+                before = self.watchdog.timeouts
+                ok = self.watchdog.check_timeout(now) == Watchdog.OK
+                tau = self.watchdog.torque(now, self._true_qdot()) if ok else self._safe_tau()
+                if self.watchdog.timeouts != before:
+                    self.get_logger().warn(
+                        f"{self.watchdog.reason}: applying the safe torque",
+                        throttle_duration_sec=1.0,
+                    )
+                self._step(tau)
+            self.lateness.append(max(0.0, late))
+            if len(self.lateness) >= 200_000:
+                del self.lateness[:100_000]
+
+    def _on_reset(self, _req: Trigger.Request, resp: Trigger.Response) -> Trigger.Response:
+        with self._lock:
+            self._make_station()
+            if self._renderer is not None:
+                self._renderer = CameraRenderer(self.station)
+            self._t_created, self._graph_ready_at = time.monotonic(), None
+            self._first_published = not self.lockstep
+            if not self.lockstep:
+                self._publish_state()
+        resp.success, resp.message = True, "station reset to its initial state"
+        return resp
+
+    def lateness_summary(self) -> str:
+        if not self.lateness:
+            return "no realtime steps"
+        a = np.asarray(self.lateness) * 1e3
+        return (
+            f"realtime step lateness over {a.size} steps: p50 {np.percentile(a, 50):.3f} ms, "
+            f"p99 {np.percentile(a, 99):.3f} ms, max {a.max():.3f} ms, "
+            f"late > 1 ms: {int((a > 1.0).sum())}"
+        )
+
+    def destroy_node(self) -> None:
+        self._stopped = True
+        if not self.lockstep:
+            print(f"[sim] {self.lateness_summary()}", flush=True)
+        self._render_pool.shutdown(wait=False, cancel_futures=True)
+        super().destroy_node()
+
+
+def main(args: list[str] | None = None) -> int:
+    return run_node(SimNode, args)

@@ -1,0 +1,155 @@
+"""Node tests of the sim in lockstep: rates, stamps, watchdog, determinism."""
+
+from __future__ import annotations
+
+import math
+import threading
+
+import pytest
+from geometry_msgs.msg import WrenchStamped
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import Image, JointState
+
+from visforce_msgs.msg import ConstrainedGroundTruth, JointEffortCommand
+from visforce_tools.testing import Collector, wait_for
+
+RELIABLE = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
+SIM = "install/visforce_sim/lib/visforce_sim/sim"
+
+
+class ScriptedController:
+    """Answers each JointState of the sim with ``script(k, js)`` (a list of efforts, or a
+    ready JointEffortCommand to send malformed ones; None = stay silent) for ``steps`` steps."""
+
+    def __init__(self, node, script, steps: int) -> None:
+        self.script, self.steps = script, steps
+        self.states: list[JointState] = []
+        self.done = threading.Event()
+        self.pub = node.create_publisher(JointEffortCommand, "/joint_effort_cmd", RELIABLE)
+        node.create_subscription(JointState, "/joint_states", self._on_state, RELIABLE)
+
+    def _on_state(self, js: JointState) -> None:
+        k = _stamp_ns(js) // 1_000_000  # the step this state is for (state 0 may come twice)
+        if k < len(self.states) or k > self.steps:
+            return
+        self.states.append(js)
+        if k >= self.steps:
+            self.done.set()
+            return
+        out = self.script(k, js)
+        if out is None:
+            return
+        if not isinstance(out, JointEffortCommand):
+            out = JointEffortCommand(name=list(js.name), effort=[float(x) for x in out])
+        out.header.stamp = js.header.stamp
+        self.pub.publish(out)
+
+
+def _start_sim(ros, root, *params: str):
+    """The sim as a subprocess; a generous command timeout unless a test sets one, so that
+    a loaded machine never turns a slow answer into a (run-changing) watchdog timeout."""
+    args = [str(root / SIM), "--ros-args", "-p", "jr3.noise_enabled:=true"]
+    args += ["-p", "lockstep.command_timeout_s:=10.0"]
+    for p in params:
+        args += ["-p", p]
+    return ros.start(args)
+
+
+def _wait_done(ros, ctl: ScriptedController, proc, timeout: float = 60.0) -> None:
+    """Wait for the scripted run; on failure show what the sim said."""
+    if not ctl.done.wait(timeout):
+        ros.stop(proc)
+        out = proc.stdout.read() if proc.stdout else ""
+        raise AssertionError(
+            f"sim stalled after {len(ctl.states)} states; sim said:\n{out[-4000:]}"
+        )
+
+
+def _stamp_ns(msg) -> int:
+    return msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+
+
+@pytest.mark.node
+@pytest.mark.timeout(90)
+def test_lockstep_rates_and_image_stamps(ros, root) -> None:
+    node = ros.node("rates_test")
+    wrench = Collector(node, WrenchStamped, "/jr3/wrench", RELIABLE)
+    images = Collector(node, Image, "/camera/image_raw", QoSProfile(depth=100))
+    ctl = ScriptedController(node, lambda k, js: [0.0, 0.0], steps=300)
+    proc = _start_sim(ros, root, "camera.enabled:=true")
+    _wait_done(ros, ctl, proc)
+    wait_for(lambda: len(images) >= 9, 10.0)
+    stamps = [_stamp_ns(js) for js in ctl.states[:301]]
+    assert stamps == [k * 1_000_000 for k in range(301)], "one state per 1 ms step"
+    w = wrench.wait(301, 5.0)
+    assert [_stamp_ns(m) for m in w[:301]] == stamps, "one wrench per step, same stamps"
+    img_stamps = [_stamp_ns(m) // 1_000_000 for m in images.messages]
+    steps = [b - a for a, b in zip(img_stamps, img_stamps[1:], strict=False)]
+    assert img_stamps[0] == 0 and set(steps) <= {33, 34}, f"image steps {steps}"
+    first = images.messages[0]
+    assert (first.width, first.height, first.encoding) == (640, 480, "rgb8")
+    assert len(first.data) == 640 * 480 * 3
+
+
+@pytest.mark.node
+@pytest.mark.timeout(90)
+def test_watchdog_nan_wrong_length_and_silence(ros, root) -> None:
+    node = ros.node("watchdog_test")
+    gt = Collector(node, ConstrainedGroundTruth, "/sim/ground_truth", RELIABLE)
+
+    def script(k: int, js: JointState):
+        if k == 10:
+            return [math.nan, 0.0]
+        if k == 20:
+            return [0.0, 0.0, 0.0]
+        if k == 30:
+            return JointEffortCommand(name=["elbow", "shoulder"], effort=[0.0, 0.0])
+        if k == 40:
+            return None  # silent controller: the sim must time out and carry on
+        return [0.1, 0.0]
+
+    ctl = ScriptedController(node, script, steps=200)
+    _start_sim(
+        ros,
+        root,
+        "camera.enabled:=false",
+        "lockstep.command_timeout_s:=1.0",
+        "publish_ground_truth:=true",
+    )
+    assert ctl.done.wait(60.0), f"sim stalled after {len(ctl.states)} states"
+    msgs = gt.wait(201, 5.0)
+    by_step = {_stamp_ns(m) // 1_000_000: m for m in msgs}
+    # the state after step k reports the watchdog outcome of the command answering k
+    assert by_step[11].watchdog_state == ConstrainedGroundTruth.WATCHDOG_REJECTED
+    assert by_step[11].rejected_commands == 1
+    assert by_step[21].rejected_commands == 2
+    assert by_step[31].rejected_commands == 3
+    assert by_step[41].watchdog_state == ConstrainedGroundTruth.WATCHDOG_TIMEOUT
+    assert by_step[199].timeouts == 1, "one silence, one counted timeout event"
+    assert by_step[199].watchdog_state == ConstrainedGroundTruth.WATCHDOG_OK, "resynced"
+    assert by_step[12].watchdog_state == ConstrainedGroundTruth.WATCHDOG_OK
+    # the safe torque is zero plus damping, never the rejected value
+    assert all(math.isfinite(x) for x in by_step[11].tau_applied)
+
+
+def _scripted_run(ros, root, seed: int) -> list[tuple]:
+    node = ros.node(f"determinism_{seed}_{id(ros)}")
+    ctl = ScriptedController(
+        node, lambda k, js: [0.5 * math.sin(0.01 * k), -0.2 * math.cos(0.02 * k)], steps=400
+    )
+    proc = _start_sim(
+        ros, root, f"seed:={seed}", "camera.enabled:=false", "lockstep.command_timeout_s:=10.0"
+    )
+    _wait_done(ros, ctl, proc)
+    ros.stop(proc)
+    return [(tuple(js.position), tuple(js.velocity), tuple(js.effort)) for js in ctl.states]
+
+
+@pytest.mark.node
+@pytest.mark.timeout(120)
+def test_lockstep_is_deterministic(ros, root) -> None:
+    a = _scripted_run(ros, root, seed=7)
+    b = _scripted_run(ros, root, seed=7)
+    assert len(a) == len(b) == 401
+    assert a == b, "same seed and commands must give identical joint states"
+    assert len({s[0] for s in a}) > 50, "the arm must actually move in this test"
