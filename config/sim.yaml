@@ -17,7 +17,8 @@ sim:
     camera:
       enabled: true
       rate_hz: 30.0               # [Hz] capture rate (one frame every 33 or 34 steps)
-      latency_s: 0.0              # [s] capture-to-publication delay (header.stamp = capture)
+      latency_s: 0.02             # [s] capture-to-publication delay (header.stamp = capture);
+                                  # the frame renders meanwhile, so physics never waits for it
 
     jr3:
       noise_enabled: true

@@ -153,3 +153,26 @@ def test_lockstep_is_deterministic(ros, root) -> None:
     assert len(a) == len(b) == 401
     assert a == b, "same seed and commands must give identical joint states"
     assert len({s[0] for s in a}) > 50, "the arm must actually move in this test"
+
+
+@pytest.mark.node
+@pytest.mark.timeout(90)
+def test_reset_service_returns_to_initial_state(ros, root) -> None:
+    from std_srvs.srv import Trigger
+
+    node = ros.node("reset_test")
+    ctl = ScriptedController(node, lambda k, js: [1.5, -0.5], steps=150)
+    proc = _start_sim(ros, root, "camera.enabled:=false", "seed:=3")
+    _wait_done(ros, ctl, proc)
+    first, moved = ctl.states[0], ctl.states[150]
+    assert tuple(moved.position) != tuple(first.position), "the push must move the arm"
+    after = Collector(node, JointState, "/joint_states", RELIABLE)
+    client = node.create_client(Trigger, "/sim/reset")
+    assert client.wait_for_service(timeout_sec=10.0)
+    future = client.call_async(Trigger.Request())
+    assert wait_for(future.done, 10.0) and future.result().success
+    states = after.wait(1, 10.0)
+    fresh = [s for s in states if _stamp_ns(s) == 0]
+    assert fresh, "after a reset the sim publishes state 0 again"
+    assert tuple(fresh[0].position) == tuple(first.position)
+    assert proc.poll() is None

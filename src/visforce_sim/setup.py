@@ -37,6 +37,7 @@ setup(
         "console_scripts": [
             "sim = visforce_sim.sim_node:main",
             "echo_controller = visforce_sim.echo_controller:main",
+            "sim_bench = visforce_sim.bench:main",
         ],
     },
 )

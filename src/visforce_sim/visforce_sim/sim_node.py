@@ -30,7 +30,6 @@ from __future__ import annotations
 
 import threading
 import time
-from concurrent.futures import Future, ThreadPoolExecutor
 from typing import Any
 
 import numpy as np
@@ -43,9 +42,10 @@ from sensor_msgs.msg import CameraInfo, Image, JointState
 from std_srvs.srv import Trigger
 
 from visforce_msgs.msg import ConstrainedGroundTruth, JointEffortCommand
-from visforce_sim.station import CameraRenderer, Station, StationConfig
+from visforce_sim.render_process import SLOTS, ProcessRenderer, RenderJob
+from visforce_sim.station import Station, StationConfig
 from visforce_sim.watchdog import Watchdog, WatchdogConfig
-from visforce_tools.node_main import run_node
+from visforce_tools.node_main import executor_alive, run_node
 from visforce_tools.params import P, declare
 
 NS_PER_STEP = 1_000_000  # 1 ms physics / control period
@@ -89,7 +89,7 @@ PARAMS = [
     ),
     P("camera.enabled", True, "render and publish camera frames"),
     P("camera.rate_hz", 30.0, "camera frame rate [Hz]", 1.0, 120.0),
-    P("camera.latency_s", 0.0, "capture-to-publication delay [s]", 0.0, 0.5),
+    P("camera.latency_s", 0.02, "capture-to-publication delay [s]", 0.0, 0.5),
     P("jr3.noise_enabled", True, "Gaussian noise on the JR3 output"),
     P("jr3.force_noise_std", 0.05, "JR3 force noise std per axis [N]", 0.0, 10.0),
     P("jr3.torque_noise_std", 0.0025, "JR3 torque noise std per axis [N*m]", 0.0, 1.0),
@@ -138,14 +138,17 @@ class SimNode(Node):
         self.create_service(Trigger, "sim/reset", self._on_reset)
 
         # reusable messages (the 1 kHz path allocates little)
+        self._clock_msg = Clock()
         self._js = JointState(name=list(self.station.joint_names))
         self._w = WrenchStamped()
         self._w.header.frame_id = "jr3"
+        self._gt = ConstrainedGroundTruth()
+        self._gt.header.frame_id = "base"
 
-        self._render_pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="render")
-        self._renderer = CameraRenderer(self.station) if self.p["camera.enabled"] else None
+        self._renderer = ProcessRenderer(self._station_cfg) if self.p["camera.enabled"] else None
         self._info = self._camera_info_msg()
         self.lateness: list[float] = []  # realtime: lateness of each step [s]
+        self.frames_dropped = 0
 
         self._t_created = time.monotonic()
         self._graph_ready_at: float | None = None
@@ -153,8 +156,7 @@ class SimNode(Node):
         if self.lockstep:
             self._timer = self.create_timer(0.002, self._lockstep_watch)
         else:
-            self._rt_thread = threading.Thread(target=self._realtime_loop, daemon=True)
-            self._rt_thread.start()
+            self._publish_state()
         self.get_logger().info(
             f"station ready: {self.p['clock_mode']} clock, camera "
             f"{'on' if self._renderer else 'off'}, LuGre "
@@ -166,6 +168,7 @@ class SimNode(Node):
         """(Re)build the core from the current parameters (at start and on /sim/reset)."""
         cfg = {k: v for k, v in self.p.items() if k.split(".")[0] in ("lugre", "jr3", "contact")}
         cfg["initial_q"] = self.p["initial_q"]
+        self._station_cfg = cfg
         self.station = Station(StationConfig.from_dict(cfg), seed=int(self.p["seed"]))
         self.watchdog = Watchdog(
             WatchdogConfig(
@@ -181,7 +184,7 @@ class SimNode(Node):
         self._started = False  # lockstep: a first command arrived (or start timeout passed)
         self._degraded = False  # lockstep: no controller answering, stepping on wall time
         self._stopped = False
-        self._pending: list[tuple[int, int, Future]] = []  # (publish step, capture ns, frame)
+        self._pending: list[tuple[int, int, RenderJob]] = []  # (publish step, capture ns, job)
 
     def _on_param_change(self, changed: dict[str, Any]) -> str | None:
         fixed = RESTART_ONLY & changed.keys()
@@ -204,15 +207,30 @@ class SimNode(Node):
             return
         if self._renderer is not None and self._is_capture_step(self._k):
             latency = int(round(self.p["camera.latency_s"] / DT))
-            frame = self._render_pool.submit(self._renderer.render, self.station.render_qpos())
-            self._pending.append((self._k + latency, self._now_ns(), frame))
+            if self.lockstep and self._renderer.in_flight() >= SLOTS:
+                self._pending[0][2].result(timeout=10.0)  # lockstep: wait, never drop
+            try:
+                job = self._renderer.submit(self.station.render_qpos())
+                self._pending.append((self._k + latency, self._now_ns(), job))
+            except RuntimeError:  # realtime: the renderer is behind, this frame is dropped
+                self.frames_dropped += 1
+                self.get_logger().warn(
+                    f"camera: renderer busy, frame dropped ({self.frames_dropped} so far)",
+                    throttle_duration_sec=1.0,
+                )
         self.station.step(tau)
         self._k += 1
         self._publish_frames()
         self._publish_state()
+        if self._k == 1:
+            self._wall_first_step = time.monotonic()
         if 0 < self.p["max_duration_s"] <= self.station.time + 1e-12:
             self._stopped = True
-            self.get_logger().info(f"max_duration_s reached at t = {self.station.time:.3f} s")
+            wall = time.monotonic() - self._wall_first_step
+            self.get_logger().info(
+                f"max_duration_s reached at t = {self.station.time:.3f} s after {wall:.3f} s "
+                f"of wall time (real-time factor {self.station.time / max(wall, 1e-9):.2f})"
+            )
 
     def _is_capture_step(self, k: int) -> bool:
         """A frame is captured at the first step of each camera period (33 or 34 steps)."""
@@ -228,7 +246,8 @@ class SimNode(Node):
         self._answered = False
         self._state_wall = time.monotonic()
         if self.lockstep:
-            self.pub_clock.publish(Clock(clock=stamp))
+            self._clock_msg.clock = stamp
+            self.pub_clock.publish(self._clock_msg)
         q, qd, tau = self.station.joint_state()
         js = self._js
         js.header.stamp = stamp
@@ -245,28 +264,26 @@ class SimNode(Node):
 
     def _ground_truth_msg(self, stamp: Time) -> ConstrainedGroundTruth:
         g = self.station.ground_truth()
-        m = ConstrainedGroundTruth()
-        m.header.stamp, m.header.frame_id = stamp, "base"
-        m.q, m.q_dot = g.q.tolist(), g.q_dot.tolist()
+        m = self._gt  # fixed-size fields take the numpy arrays as they are
+        m.header.stamp = stamp
+        m.q, m.q_dot, m.marker_pixel = g.q, g.q_dot, g.marker_pixel
         m.tip.x, m.tip.y, m.tip.z = g.tip.tolist()
-        m.marker_pixel = g.marker_pixel.tolist()
         m.in_contact = bool(g.in_contact)
         m.normal_force, m.tangential_force = float(g.normal_force), float(g.tangential_force)
         m.penetration = float(g.penetration)
-        m.lugre_z, m.lugre_friction = g.lugre_z.tolist(), g.lugre_friction.tolist()
-        m.tau_applied = g.tau_applied.tolist()
+        m.lugre_z, m.lugre_friction, m.tau_applied = g.lugre_z, g.lugre_friction, g.tau_applied
         m.watchdog_state = int(self.watchdog.state)
         m.rejected_commands, m.timeouts = self.watchdog.rejected, self.watchdog.timeouts
         return m
 
     def _publish_frames(self) -> None:
         while self._pending and self._pending[0][0] <= self._k:
-            _, capture_ns, future = self._pending[0]
-            if not self.lockstep and not future.done():
+            _, capture_ns, job = self._pending[0]
+            if not self.lockstep and not job.done():
                 return  # realtime: latency = max(latency_s, render time)
             self._pending.pop(0)
             try:
-                frame = future.result(timeout=10.0)  # lockstep: wait, for determinism
+                frame = job.result(timeout=10.0)  # lockstep: wait, for determinism
             except Exception as exc:  # a failed render loses a frame, never the sim
                 self.get_logger().error(f"camera render failed: {exc}", throttle_duration_sec=1.0)
                 continue
@@ -389,28 +406,29 @@ class SimNode(Node):
             self.watchdog.state = Watchdog.TIMEOUT
             self._step(self._safe_tau())
 
-    def _realtime_loop(self) -> None:
-        """Absolute 1 ms deadlines on the wall clock; zero-order hold of the last command."""
+    def spin(self, executor) -> None:
+        """Spin: lockstep is event-driven; realtime runs the 1 kHz deadline loop here, in the
+        one thread that also serves the callbacks (commands) until each absolute deadline."""
+        if self.lockstep:
+            executor.spin()
+            return
         next_t = time.monotonic()
-        while self.context.ok() and not self._stopped:
+        while executor_alive(executor) and not self._stopped:
             next_t += DT
-            delay = next_t - time.monotonic()
-            if delay > 0:
-                time.sleep(delay)
+            while (left := next_t - time.monotonic()) > 0 and executor_alive(executor):
+                executor.spin_once(timeout_sec=left)
             now = time.monotonic()
             late = now - next_t
             if late > 0.1:  # hopelessly behind (process suspended?): resynchronise
                 next_t = now
-            with self._lock:
-                before = self.watchdog.timeouts
-                ok = self.watchdog.check_timeout(now) == Watchdog.OK
-                tau = self.watchdog.torque(now, self._true_qdot()) if ok else self._safe_tau()
-                if self.watchdog.timeouts != before:
-                    self.get_logger().warn(
-                        f"{self.watchdog.reason}: applying the safe torque",
-                        throttle_duration_sec=1.0,
-                    )
-                self._step(tau)
+            before = self.watchdog.timeouts
+            ok = self.watchdog.check_timeout(now) == Watchdog.OK
+            tau = self.watchdog.torque(now, self._true_qdot()) if ok else self._safe_tau()
+            if self.watchdog.timeouts != before:
+                self.get_logger().warn(
+                    f"{self.watchdog.reason}: applying the safe torque", throttle_duration_sec=1.0
+                )
+            self._step(tau)
             self.lateness.append(max(0.0, late))
             if len(self.lateness) >= 200_000:
                 del self.lateness[:100_000]
@@ -418,8 +436,6 @@ class SimNode(Node):
     def _on_reset(self, _req: Trigger.Request, resp: Trigger.Response) -> Trigger.Response:
         with self._lock:
             self._make_station()
-            if self._renderer is not None:
-                self._renderer = CameraRenderer(self.station)
             self._t_created, self._graph_ready_at = time.monotonic(), None
             self._first_published = not self.lockstep
             if not self.lockstep:
@@ -441,7 +457,8 @@ class SimNode(Node):
         self._stopped = True
         if not self.lockstep:
             print(f"[sim] {self.lateness_summary()}", flush=True)
-        self._render_pool.shutdown(wait=False, cancel_futures=True)
+        if self._renderer is not None:
+            self._renderer.close()
         super().destroy_node()
 
 

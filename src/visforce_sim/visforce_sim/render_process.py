@@ -1,0 +1,165 @@
+"""Camera rendering in a separate process, so it never holds the physics' interpreter lock.
+
+:class:`ProcessRenderer` starts a worker process (``spawn``) that builds the same
+:class:`~visforce_sim.station.Station` model (same config: camera and wall poses are computed
+from it), renders frames for the qpos it is sent, and hands them back through shared memory.
+The 1 kHz loop only pickles a qpos and later copies one frame out of shared memory.
+
+    renderer = ProcessRenderer(station_config_dict)
+    job = renderer.submit(station.render_qpos())   # returns at once
+    ...
+    frame = job.result(timeout=5.0)                # (480, 640, 3) uint8, a copy
+
+Rendering in a thread of the same process also works (``CameraRenderer``), but the physics
+then loses the interpreter for parts of every frame: measured p99 step lateness 3.6 ms
+in realtime mode with a thread, against the process here (see ``sim_bench``).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import multiprocessing as mp
+import os
+import threading
+import time
+from multiprocessing import shared_memory
+from typing import Any
+
+import numpy as np
+
+SLOTS = 4  # frames that may be in flight at once
+
+
+def _die_with_parent() -> None:
+    """Linux: SIGKILL this process when its parent dies, so a killed sim leaves no renderer."""
+    with contextlib.suppress(Exception):
+        import ctypes
+        import signal
+
+        ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG
+
+
+def _worker(conn: Any, shm_name: str, cfg: dict, shape: tuple[int, int, int]) -> None:
+    _die_with_parent()
+    os.environ.setdefault("MUJOCO_GL", "egl")
+    # Mesa's llvmpipe would render on every core at once, 30 times a second, preempting the
+    # 1 kHz loop on a 2-core machine; one rasteriser thread leaves the other cores free.
+    os.environ.setdefault("LP_NUM_THREADS", "1")
+    from visforce_sim.station import CameraRenderer, Station, StationConfig
+
+    shm = shared_memory.SharedMemory(name=shm_name)
+    try:
+        frames = np.ndarray((SLOTS, *shape), np.uint8, buffer=shm.buf)
+        station = Station(StationConfig.from_dict(cfg))
+        renderer = CameraRenderer(station, width=shape[1], height=shape[0])
+        renderer.render(station.render_qpos())  # GL context and first frame: ~0.2 s, now
+        conn.send(("ready", None, None))
+        while True:
+            msg = conn.recv()
+            if msg is None:
+                break
+            job, slot, qpos = msg
+            try:
+                frames[slot] = renderer.render(qpos)
+                conn.send(("done", job, None))
+            except Exception as exc:  # report, keep serving
+                conn.send(("error", job, f"{type(exc).__name__}: {exc}"))
+    except (EOFError, KeyboardInterrupt):
+        pass
+    finally:
+        del frames
+        shm.close()
+
+
+class RenderJob:
+    def __init__(self, owner: ProcessRenderer, job: int, slot: int) -> None:
+        self._owner, self.job, self.slot = owner, job, slot
+        self._frame: np.ndarray | None = None
+
+    def done(self) -> bool:
+        return self._frame is not None or self._owner._poll(self.job, 0.0)
+
+    def result(self, timeout: float | None = None) -> np.ndarray:
+        """The rendered frame (a copy), waiting up to ``timeout`` s; raises on failure."""
+        if self._frame is None:
+            if not self._owner._poll(self.job, timeout):
+                raise TimeoutError(f"render job {self.job} not done within {timeout} s")
+            self._frame = self._owner._collect(self)  # frees the slot
+        return self._frame
+
+
+class ProcessRenderer:
+    def __init__(self, station_config: dict, width: int = 640, height: int = 480) -> None:
+        self.shape = (height, width, 3)
+        size = SLOTS * height * width * 3
+        self._shm = shared_memory.SharedMemory(create=True, size=size)
+        self._frames = np.ndarray((SLOTS, *self.shape), np.uint8, buffer=self._shm.buf)
+        ctx = mp.get_context("spawn")
+        self._conn, child = ctx.Pipe()
+        self._proc = ctx.Process(
+            target=_worker,
+            args=(child, self._shm.name, station_config, self.shape),
+            daemon=True,
+            name="visforce-render",
+        )
+        self._proc.start()
+        child.close()
+        self._lock = threading.Lock()
+        self._next_job = 0
+        self._status: dict[int, str | None] = {}  # job -> None (pending) | "" (ok) | error
+        if not self._conn.poll(60.0):
+            raise RuntimeError("render process did not start within 60 s")
+        kind, _, err = self._conn.recv()
+        if kind != "ready":
+            raise RuntimeError(f"render process failed to start: {err}")
+
+    def in_flight(self) -> int:
+        """Frames submitted and not yet collected."""
+        with self._lock:
+            return len(self._status)
+
+    def submit(self, qpos: np.ndarray) -> RenderJob:
+        """Queue a frame. Raises RuntimeError when SLOTS frames are in flight: the caller
+        drops the frame (realtime) or waits for the oldest one first (lockstep)."""
+        with self._lock:
+            if len(self._status) >= SLOTS:
+                raise RuntimeError(f"render: {SLOTS} frames already in flight")
+            job, self._next_job = self._next_job, self._next_job + 1
+            slot = job % SLOTS
+            self._status[job] = None
+            self._conn.send((job, slot, np.asarray(qpos, float)))
+        return RenderJob(self, job, slot)
+
+    def _poll(self, job: int, timeout: float | None) -> bool:
+        deadline = None if timeout is None else time.monotonic() + timeout
+        with self._lock:
+            while self._status.get(job) is None:
+                left = None if deadline is None else max(0.0, deadline - time.monotonic())
+                if not self._conn.poll(left):
+                    return False
+                kind, done_job, err = self._conn.recv()
+                self._status[done_job] = "" if kind == "done" else (err or "render failed")
+            return True
+
+    def _collect(self, job: RenderJob) -> np.ndarray:
+        with self._lock:
+            err = self._status.pop(job.job)
+            if err:
+                raise RuntimeError(err)
+            return self._frames[job.slot].copy()
+
+    def close(self) -> None:
+        with contextlib.suppress(Exception):
+            self._conn.send(None)
+        self._proc.join(timeout=2.0)
+        if self._proc.is_alive():
+            self._proc.kill()
+            self._proc.join(timeout=2.0)
+        with contextlib.suppress(Exception):
+            del self._frames
+            self._shm.close()
+            self._shm.unlink()
+
+    def __del__(self) -> None:  # pragma: no cover - best effort
+        with contextlib.suppress(Exception):
+            self.close()
