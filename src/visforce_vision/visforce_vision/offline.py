@@ -24,7 +24,7 @@ def _parse_params(items: list[str]) -> dict:
     for item in items:
         key, _, value = item.partition("=")
         if key not in fields:
-            raise SystemExit(f"--param {item}: unknown field '{key}' (have: {', '.join(fields)})")
+            raise ValueError(f"--param {item}: unknown field '{key}' (have: {', '.join(fields)})")
         out[key] = type(getattr(TrackerConfig(), key))(value)
     return out
 
