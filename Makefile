@@ -10,7 +10,7 @@ JOBS ?= 2
 .PHONY: help bootstrap build test test-unit lint format clean distclean
 
 help:
-	@echo "make demo | make test | make bootstrap | make lint | make format | make clean"
+	@echo "make demo [CLOCK=realtime] | make test | make compare | make reproduce-sipvs | make bench | make lint"
 
 bootstrap:
 	@scripts/bootstrap.sh
@@ -34,3 +34,19 @@ clean:
 
 distclean: clean
 	rm -rf .venv
+
+CLOCK ?= lockstep
+.PHONY: demo compare reproduce-sipvs bench
+
+demo: bootstrap
+	@$(ENV) python -m visforce_control.demo --clock $(CLOCK)
+
+compare: bootstrap
+	@$(ENV) python -m visforce_control.compare --out runs/compare
+
+reproduce-sipvs: bootstrap
+	@$(ENV) python -m visforce_control.servo.reproduce --out runs/sipvs
+
+bench: bootstrap
+	@$(ENV) visforce run visforce_sim sim_bench && visforce run visforce_vision tracker_bench \
+	  && visforce run visforce_control controller_bench

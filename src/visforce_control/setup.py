@@ -34,6 +34,12 @@ setup(
     description="Adaptive visual position/force control, trajectory designer, visual servoing.",
     license="Apache-2.0",
     entry_points={
-        "console_scripts": [],
+        "console_scripts": [
+            "designer = visforce_control.designer_node:main",
+            "controller = visforce_control.controller_node:main",
+            "compare = visforce_control.compare:main",
+            "demo = visforce_control.demo:main",
+            "controller_bench = visforce_control.bench:main",
+        ],
     },
 )

@@ -80,6 +80,8 @@ PARAMS = [
         0,
         100,
     ),
+    P("lockstep.wait_for_image_subscribers", 0,
+      "and /camera/image_raw this many (tracker, recorder)", 0, 100),
     P(
         "realtime.command_timeout_s",
         0.005,
@@ -224,6 +226,8 @@ class SimNode(Node):
         self._publish_state()
         if self._k == 1:
             self._wall_first_step = time.monotonic()
+        if self._k % 1000 == 0:
+            self.get_logger().info(f"t = {self.station.time:.3f} s")
         if 0 < self.p["max_duration_s"] <= self.station.time + 1e-12:
             self._stopped = True
             wall = time.monotonic() - self._wall_first_step
@@ -360,6 +364,8 @@ class SimNode(Node):
             ready = (
                 self.pub_js.get_subscription_count() >= self.p["lockstep.wait_for_subscribers"]
                 and self._sub_cmd.get_publisher_count() > 0
+                and self.pub_img.get_subscription_count()
+                >= self.p["lockstep.wait_for_image_subscribers"]
             )
             if ready and self._graph_ready_at is None:
                 self._graph_ready_at = now

@@ -1,0 +1,43 @@
+# visforce_control controller: adaptive visual position/force control (Dean-Leon et al.).
+# Every gain is live-tunable: visforce param set /controller beta 2.0
+# Table I of the paper gives K_d = diag(20, 1.65), gamma_s1,2 = 0.1, gamma_F1,2 = 0.01,
+# alpha = 5, beta = 0.1, eta = 0.3, Gamma = 0.01, kappa = 20. Where this file differs it says
+# why; `make compare` measures both (rows "Table I gains" and "tuned").
+controller:
+  ros__parameters:
+    clock_mode: lockstep     # lockstep | realtime
+    theorem: 2               # 1: eqs. (27)-(28); 2: + LuGre compensation, eqs. (32)-(33)
+    vision_delay_s: 0.030    # lockstep: a frame is used 30 ms after capture (20 ms camera + tracking)
+    sync_timeout_s: 2.0
+    K_d: [20.0, 4.0]         # Table I: [20, 1.65]; joint 2 needs more than its LuGre stiction (0.12 N m) / 1.65
+    alpha: 5.0
+    beta: 4.0                # Table I: 0.1; the normal direction needs damping against the stiff wall
+    eta: 0.3
+    gamma_s1: 2.0            # Table I: 0.1; integral action against joint and contact friction
+    gamma_s2: 2.0            # Table I: 0.1
+    gamma_F1: 0.01
+    gamma_F2: 0.01
+    Gamma: 0.5               # Table I: 0.01; our regressor's units adapt too slowly for 12 s otherwise
+    kappa_s: 20.0
+    kappa_F: 20.0
+    v_s: 50.0                # tanh slopes of the continuous split (not given in the paper)
+    v_f: 50.0
+    xi_f: 50.0
+    tau_limit: [7.16, 3.82]  # Yaskawa SGM-08A314 / SGM-04U3B4L peak torques [N m]
+    dt: 0.001
+    velocity_cutoff_hz: 20.0 # 2nd-order Butterworth on the Euler-differenced encoders (section X-A)
+    init_time_s: 0.3         # JR3 bias zeroing under the high-gain PD hold
+    hold_kp: [150.0, 15.0]
+    hold_kd: [8.0, 0.8]
+    contact_on_N: 1.0        # contact hysteresis
+    contact_on_samples: 5
+    contact_off_N: 0.2
+    contact_off_samples: 50
+    min_contact_force_N: 1.5 # constrained phases track max(lambda_d, this): at 0 N the probe floats off
+    force_limit_N: 30.0      # above this for force_limit_samples steps: latched safe stop
+    force_limit_samples: 5
+    stop_damping: [4.0, 0.4]
+    vision_timeout_s: 0.15   # vision older than this: HOLD on the encoders
+    surface_normal: [1.0, 0.0]  # the wall's normal in the base frame, into free space
+    estimate_error: 0.1      # 10 % error on l1, l2, alpha_s, h, theta, beta_s (section X)
+    estimate_signs: [1.0, -1.0, 1.0, 1.0, -1.0, 1.0]

@@ -1,0 +1,18 @@
+# visforce_control designer: the trajectory designer (Dean-Leon et al., section X-B).
+# Run: designer --ros-args --params-file config/designer.yaml [-p use_sim_time:=true]
+# With use_sim_time it publishes one /trajectory/desired sample per /clock message;
+# otherwise rate_hz on the wall clock. Task format: config/tasks/paper_constrained.yaml.
+designer:
+  ros__parameters:
+    # task_file: /path/to/task.yaml   # default (empty): the installed
+    #                                 # share/visforce_tools/config/tasks/paper_constrained.yaml
+    task_file: ""          # read-only after start; a bad file is logged, the node stays IDLE
+    autostart: true        # start the task as soon as its start point is known
+    rate_hz: 1000.0        # [Hz] wall-clock sample rate (not used with use_sim_time) [1, 10000]
+    frame_id: camera_optical  # header.frame_id of the samples
+    # Limits every task is validated against (tunable live; apply to the next load):
+    limits.l1: 0.4              # [m] nominal link 1 length [0.01, 10]
+    limits.l2: 0.3              # [m] nominal link 2 length [0.01, 10]
+    limits.reach_margin_m: 0.005  # [m] radius within [|l1-l2| + m, l1+l2 - m] [0, 1]
+    limits.min_abs_sin_q2: 0.05   # elbow singularity margin along every path [0, 0.99]
+    limits.force_max_N: 15.0      # [N] largest desired force [0, 1000]

@@ -1,0 +1,60 @@
+# The paper-1 graph (Dean-Leon et al.): sim, tracker, designer, controller and recorder.
+#   visforce launch config/launch/paper_demo.launch.yaml bag:=runs/x/bag clock:=lockstep
+#   ros2 launch visforce_tools paper_demo.launch.yaml     (on a full ROS 2 install)
+# `make demo` runs it and then writes the figures and metrics.json from the bag.
+# Time: every message is stamped with sim time by the sim (or the designer, from /clock);
+# no node needs rclpy's sim-time clock, so none subscribes /clock through use_sim_time
+# (each such subscription costs a 1 kHz callback on a 2-core machine).
+launch:
+- arg: {name: clock, default: lockstep, description: "lockstep or realtime"}
+- arg: {name: sim_time, default: "true", description: "use /clock (true for lockstep)"}
+- arg: {name: bag, default: "runs/manual/bag", description: "rosbag2 directory to record"}
+- arg: {name: duration, default: "12.5", description: "sim time to run [s]"}
+- arg: {name: theorem, default: "2", description: "1 or 2 (with LuGre compensation)"}
+- arg: {name: seed, default: "0", description: "sim noise seed"}
+- arg: {name: config, default: "$(find-pkg-share visforce_tools)/config", description: "parameter files"}
+- node:
+    pkg: visforce_tools
+    exec: recorder
+    name: recorder
+    output: screen
+    param:
+    - {name: all, value: true}
+    - {name: output, value: $(var bag)}
+    - {name: compression, value: lz4}
+- node:
+    pkg: visforce_vision
+    exec: tracker
+    name: tracker
+    output: screen
+    param:
+    - {from: $(var config)/tracker.yaml}
+- node:
+    pkg: visforce_control
+    exec: designer
+    name: designer
+    output: screen
+    param:
+    - {from: $(var config)/designer.yaml}
+    - {name: sim_clock, value: $(var sim_time)}
+- node:
+    pkg: visforce_control
+    exec: controller
+    name: controller
+    output: screen
+    param:
+    - {from: $(var config)/controller.yaml}
+    - {name: clock_mode, value: $(var clock)}
+    - {name: theorem, value: $(var theorem)}
+- node:
+    pkg: visforce_sim
+    exec: sim
+    name: sim
+    output: screen
+    param:
+    - {from: $(var config)/sim.yaml}
+    - {name: clock_mode, value: $(var clock)}
+    - {name: max_duration_s, value: $(var duration)}
+    - {name: seed, value: $(var seed)}
+    - {name: lockstep.wait_for_subscribers, value: 2}
+    - {name: lockstep.wait_for_image_subscribers, value: 2}

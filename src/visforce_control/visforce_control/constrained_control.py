@@ -1,0 +1,504 @@
+"""Adaptive image-based position/force control of a constrained robot: the ROS-free core.
+
+Dean-Leon, García-Valdovinos, Parra-Vega, Espinosa-Romero, "Visual servoing for constrained
+robots" (the paper in ``shared/papers``), sections VI-IX, as written, with these ingredients:
+
+* the visual orthogonalization principle (eqs. 11-18): the nominal joint reference is the sum
+  of a visual part projected on the surface tangent, Q J_Rinv_hat x_dot_r, and a force part
+  along the surface normal, beta J_phi^T q_dot_rf;
+* the continuous/discontinuous split (eqs. 19-25): tanh(v S) replaces sign(S) in the
+  references' derivatives, so the regressor Y stays continuous;
+* Theorem 1, eqs. (27)-(28): tau = -K_d S_q_hat + Y theta_hat + J_phi+^T(-lambda_d + eta dF)
+  + beta J_phi^T [tanh(v_f S_Fdelta) + eta int sgn(S_Fdelta)], theta_hat_dot = -Gamma Y^T S_q_hat;
+* Theorem 2, eqs. (29)-(33): the same law with Y extended by the viscous joint-friction columns
+  (sigma_12 q_dot_r) and the LuGre compensator regressor Y_f (|q_dot| tanh(xi_f S_q),
+  tanh(xi_f S_q)).
+
+Conventions (documented deviations from the paper's notation):
+
+* The constraint is the known wall n . x_b = x_w (n: unit normal into free space, base frame);
+  phi(q) = n . f_hat(q) - x_w is a signed distance [m], with the *estimated* kinematics, so
+  J_phi = n^T J_hat(q) (1x2, units m/rad). Q = I - J_phi^T (J_phi J_phi^T)^-1 J_phi is the
+  orthogonal projector on the tangent space, which the paper writes I - J_phi^T J_phi for a
+  normalised J_phi. The beta terms use the normalised row J_phi_n = J_phi / |J_phi| (so beta is a
+  gain in rad/s per N s); the force terms J_phi+^T lambda map a normal force in newtons to joint
+  torques, J_phi^T lambda (the physical map for a signed-distance constraint), so lambda_d is
+  the desired normal force in N.
+* lambda is the measured normal contact force, from the JR3: the wall's force on the tip is minus
+  the sensor's reading (force of link 2 on the probe), rotated from the sensor frame (link 2,
+  angle q1 + q2 about base z, known from the encoders) into the base frame, bias removed.
+* The regressor is Pinocchio's joint-torque regressor reduced to base parameters, evaluated at
+  (q, q_dot_r_hat, q_ddot_r_cont) (see :mod:`visforce_control.regressor`), plus the three
+  columns of J_hat^T B_t J_hat q_dot for a symmetric unknown B_t while in contact (eq. 1).
+* Camera and encoders are fused for x_s between frames (30 Hz camera, 1 kHz loop): the
+  estimated model predicts x_s_hat(q) = alpha_h_hat R(theta_hat) f_hat(q) + beta_s_hat from the
+  encoders; every frame, captured at t_c, updates the offset r = x_s_cam(t_c) - x_s_hat(q(t_c))
+  with the encoder reading *at the capture time* (a 1 s history), so camera latency does not
+  delay the estimate; between frames x_s = x_s_hat(q) + r and x_s_dot = alpha_h_hat R J_hat
+  q_dot. The offset absorbs the model's bias; what remains between frames is the change of
+  that bias over one frame (about 10 % of the motion in 33 ms).
+* Joint velocity: Euler difference of the encoder positions through a 2nd-order 20 Hz
+  Butterworth low-pass (section X-A).
+
+* A constrained phase tracks max(lambda_d, ``min_contact_force_N``) (0.5 N): at lambda_d = 0,
+  where the paper's force ramps start, a stiff wall gives force control nothing to hold on to
+  and the probe floats off the surface; metrics still score against the designer's lambda_d.
+
+Phases: INIT (zero the JR3 bias under a high-gain joint PD, theta_hat = 0), FREE (Q = I,
+J_phi = 0), CONTACT (contact detected with hysteresis in a free phase; the free law still
+acts), CONSTRAINED (the designer's constrained phases: force terms on), HOLD (vision stale or
+lost: the reference freezes and x_s comes from the encoders), STOP (normal force above the
+limit: latched damping stop). Nothing here imports rclpy.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, fields
+
+import numpy as np
+
+from visforce_control.planar import ArmCameraModel
+from visforce_control.regressor import BaseRegressor
+from visforce_sim.sensors import Butterworth2
+
+PHASE_INIT, PHASE_FREE, PHASE_CONTACT, PHASE_CONSTRAINED, PHASE_HOLD, PHASE_STOP = range(6)
+PHASE_NAMES = ("INIT", "FREE", "CONTACT", "CONSTRAINED", "HOLD", "STOP")
+HISTORY = 1024  # encoder history [steps] for latency-compensated vision fusion
+
+
+@dataclass(frozen=True)
+class ControllerConfig:
+    """Gains (Table I defaults) and limits. Units: image px, N, rad, s."""
+
+    theorem: int = 2  # 1: eqs. (27)-(28); 2: with the LuGre compensator, eqs. (32)-(33)
+    K_d: tuple[float, float] = (20.0, 1.65)  # [N m s/rad] (27)
+    alpha: float = 5.0  # [1/s] (13)
+    beta: float = 0.1  # force-reference gain (12)
+    eta: float = 0.3  # (27)
+    gamma_s1: float = 0.1  # (13)
+    gamma_s2: float = 0.1  # (13)
+    gamma_F1: float = 0.01  # (14)
+    gamma_F2: float = 0.01  # (14)
+    Gamma: float = 0.01  # adaptation gain (28)
+    kappa_s: float = 20.0  # (13) S_sd decay [1/s]
+    kappa_F: float = 20.0  # (14) S_Fd decay [1/s]
+    v_s: float = 50.0  # tanh slope of the visual split (21)
+    v_f: float = 50.0  # tanh slope of the force split (21), also mu of (32)
+    xi_f: float = 50.0  # tanh slope of the LuGre regressor (31)
+    tau_limit: tuple[float, float] = (7.16, 3.82)  # [N m] drive peak torques
+    dt: float = 0.001  # [s] control period
+    velocity_cutoff_hz: float = 20.0  # Butterworth on the Euler-differenced encoders
+    init_time_s: float = 0.3  # JR3 bias zeroing under the PD hold
+    hold_kp: tuple[float, float] = (150.0, 15.0)  # [N m/rad] high-gain joint PD (INIT)
+    hold_kd: tuple[float, float] = (8.0, 0.8)  # [N m s/rad]
+    contact_on_N: float = 1.0  # contact detected above this normal force ...
+    contact_on_samples: int = 5  # ... for this many steps
+    contact_off_N: float = 0.2  # contact lost below this ...
+    contact_off_samples: int = 50  # ... for this many steps
+    min_contact_force_N: float = 0.5  # constrained phases track max(lambda_d, this)
+    force_limit_N: float = 30.0  # stop above this normal force ...
+    force_limit_samples: int = 5  # ... for this many steps
+    stop_damping: tuple[float, float] = (4.0, 0.4)  # [N m s/rad] in STOP
+    vision_timeout_s: float = 0.15  # vision older than this -> HOLD
+    surface_normal: tuple[float, float] = (1.0, 0.0)  # n: base frame, into free space
+    estimate_error: float = 0.1  # fraction on l1, l2, alpha_s, h, theta, beta_s
+    estimate_signs: tuple[float, ...] = (1.0, -1.0, 1.0, 1.0, -1.0, 1.0)
+
+    RANGES = {  # name: (lo, hi), checked by validate() and by the node's parameters
+        "theorem": (1, 2),
+        "alpha": (0.0, 100.0),
+        "beta": (0.0, 10.0),
+        "eta": (0.0, 10.0),
+        "gamma_s1": (0.0, 100.0),
+        "gamma_s2": (0.0, 100.0),
+        "gamma_F1": (0.0, 100.0),
+        "gamma_F2": (0.0, 100.0),
+        "Gamma": (0.0, 10.0),
+        "kappa_s": (0.0, 1000.0),
+        "kappa_F": (0.0, 1000.0),
+        "v_s": (1e-3, 1e4),
+        "v_f": (1e-3, 1e4),
+        "xi_f": (1e-3, 1e4),
+        "K_d": (0.0, 500.0),
+        "tau_limit": (0.01, 100.0),
+        "dt": (1e-4, 0.01),
+        "velocity_cutoff_hz": (1.0, 400.0),
+        "init_time_s": (0.0, 10.0),
+        "hold_kp": (0.0, 5000.0),
+        "hold_kd": (0.0, 500.0),
+        "contact_on_N": (0.0, 100.0),
+        "contact_on_samples": (1, 10000),
+        "contact_off_N": (0.0, 100.0),
+        "contact_off_samples": (1, 10000),
+        "force_limit_N": (0.1, 200.0),
+        "min_contact_force_N": (0.0, 50.0),
+        "force_limit_samples": (1, 10000),
+        "stop_damping": (0.0, 100.0),
+        "vision_timeout_s": (0.001, 10.0),
+        "surface_normal": (-1.0, 1.0),
+        "estimate_error": (0.0, 0.5),
+        "estimate_signs": (-1.0, 1.0),
+    }
+
+    def validate(self) -> None:
+        """Raise ValueError naming the first out-of-range field."""
+        for f in fields(self):
+            if f.name not in self.RANGES:
+                continue
+            lo, hi = self.RANGES[f.name]
+            value = getattr(self, f.name)
+            for v in value if isinstance(value, tuple) else (value,):
+                if not (isinstance(v, int | float) and math.isfinite(v) and lo <= v <= hi):
+                    raise ValueError(f"{f.name}: {value!r} is outside [{lo}, {hi}]")
+        if self.contact_off_N >= self.contact_on_N:
+            raise ValueError("contact_off_N must be below contact_on_N (hysteresis)")
+        if abs(math.hypot(*self.surface_normal) - 1.0) > 1e-6:
+            raise ValueError(f"surface_normal: {self.surface_normal} must be a unit vector")
+
+
+@dataclass
+class Desired:
+    """One sample of the designer's trajectory (visforce_msgs/VisualForceTrajectory)."""
+
+    x_sd: np.ndarray
+    x_sd_dot: np.ndarray
+    x_sd_ddot: np.ndarray
+    lambda_d: float = 0.0
+    lambda_d_dot: float = 0.0
+    constrained: bool = False
+    active: bool = True  # False: no task (designer idle) -> hold where we are
+
+
+@dataclass
+class Output:
+    """Every internal signal of one step (visforce_msgs/VisualForceControllerState)."""
+
+    tau: np.ndarray
+    phase: int = PHASE_INIT
+    saturated: np.ndarray = field(default_factory=lambda: np.zeros(2, bool))
+    x_s: np.ndarray = field(default_factory=lambda: np.zeros(2))
+    x_s_dot: np.ndarray = field(default_factory=lambda: np.zeros(2))
+    delta_x_s: np.ndarray = field(default_factory=lambda: np.zeros(2))
+    delta_x_s_dot: np.ndarray = field(default_factory=lambda: np.zeros(2))
+    s_s_delta: np.ndarray = field(default_factory=lambda: np.zeros(2))
+    s_vs: np.ndarray = field(default_factory=lambda: np.zeros(2))
+    lambda_meas: float = 0.0
+    delta_lambda: float = 0.0
+    delta_f: float = 0.0
+    s_f_delta: float = 0.0
+    s_vf: float = 0.0
+    s_q_hat: np.ndarray = field(default_factory=lambda: np.zeros(2))
+    q_dot_r: np.ndarray = field(default_factory=lambda: np.zeros(2))
+    theta_hat: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    vision_age_s: float = math.inf
+    in_contact: bool = False
+
+
+def _inv2(M: np.ndarray) -> np.ndarray:
+    a, b, c, d = M[0, 0], M[0, 1], M[1, 0], M[1, 1]
+    det = a * d - b * c
+    return np.array([[d, -b], [-c, a]]) / det
+
+
+class VisualForceController:
+    """One instance per run. Call :meth:`vision` for each camera measurement and
+    :meth:`step` once per control period; both are cheap (see ``controller_bench``)."""
+
+    def __init__(
+        self, config: ControllerConfig | None = None, regressor: BaseRegressor | None = None
+    ):
+        self.cfg = config or ControllerConfig()
+        self.cfg.validate()
+        self.model = ArmCameraModel.perturbed(self.cfg.estimate_error, self.cfg.estimate_signs)
+        self.Y_dyn = regressor or BaseRegressor()
+        self.reset()
+
+    # ---- configuration ---------------------------------------------------------------------
+    @property
+    def n_params(self) -> int:
+        extra = 3 + (6 if self.cfg.theorem == 2 else 0)  # B_t columns; sigma_12 and Y_f
+        return self.Y_dyn.p + extra
+
+    def set_gains(self, **changes: object) -> None:
+        """Change gains live (validated; the old ones stay on error). Structural settings
+        (theorem, estimate_*) need a reset, which keeps theta_hat only if its size holds."""
+        from dataclasses import replace
+
+        new = replace(self.cfg, **changes)
+        new.validate()
+        self.cfg = new
+        self._n = np.asarray(new.surface_normal, float)
+        self._Kd = np.asarray(new.K_d, float)
+        self._lim = np.asarray(new.tau_limit, float)
+        if {"estimate_error", "estimate_signs"} & changes.keys():
+            self.model = ArmCameraModel.perturbed(new.estimate_error, new.estimate_signs)
+        if "theorem" in changes and len(self.theta_hat) != self.n_params:
+            self.theta_hat = np.zeros(self.n_params)
+
+    def reset(self) -> None:
+        c = self.cfg
+        self._n = np.asarray(c.surface_normal, float)
+        self._Kd = np.asarray(c.K_d, float)
+        self._lim = np.asarray(c.tau_limit, float)
+        self.theta_hat = np.zeros(self.n_params)  # theta_hat(t0) = 0 (section X)
+        self._vel = Butterworth2(c.velocity_cutoff_hz, c.dt, 2)
+        self._qd = np.zeros(2)
+        self._q_prev: np.ndarray | None = None
+        self._q_hist = np.zeros((HISTORY, 2))
+        self._k_hist = np.full(HISTORY, -1, np.int64)
+        self._offset: np.ndarray | None = None  # r = x_s_cam - x_s_hat(q) at the last frame
+        self._t_vision = -math.inf
+        self._q_hold: np.ndarray | None = None
+        self._bias_sum, self._bias_n = np.zeros(3), 0
+        self._bias = np.zeros(3)
+        self._t_start: float | None = None  # first step after INIT (visual t0)
+        self._S_s0 = np.zeros(2)
+        self._I_s = np.zeros(2)  # int S_s_delta (13)
+        self._I_sgn_s = np.zeros(2)  # int sign(S_s_delta) (13)
+        self._constrained = False
+        self._t0_F = 0.0
+        self._dF = 0.0  # Delta F = int Delta lambda (14)
+        self._S_F0 = 0.0
+        self._I_F = 0.0  # int S_F_delta (14)
+        self._I_sgn_F = 0.0  # int sign(S_F_delta) (14)
+        self._contact = False
+        self._on_count = self._off_count = self._limit_count = 0
+        self._stopped = False
+        self._hold: Desired | None = None
+        self._last_desired: Desired | None = None
+
+    # ---- sensors ---------------------------------------------------------------------------
+    def vision(self, t_capture: float, x_s: np.ndarray) -> bool:
+        """A camera measurement of the marker at capture time ``t_capture``. Returns False
+        when the encoder reading of that time is no longer in the history (too old)."""
+        k = int(round(t_capture / self.cfg.dt))
+        i = k % HISTORY
+        if self._k_hist[i] != k or not np.all(np.isfinite(x_s)):
+            return False
+        self._offset = np.asarray(x_s, float) - self.model.image(self._q_hist[i])
+        self._t_vision = max(self._t_vision, t_capture)
+        return True
+
+    def lose_vision(self) -> None:
+        """The tracker reported LOST: treat vision as stale now."""
+        self._t_vision = -math.inf
+
+    def _normal_force(self, q: np.ndarray, f_sensor: np.ndarray) -> float:
+        """lambda: the wall's normal force on the tip [N] from the JR3 (bias removed)."""
+        f = f_sensor - self._bias
+        c, s = math.cos(q[0] + q[1]), math.sin(q[0] + q[1])  # sensor frame = link 2
+        fx, fy = c * f[0] - s * f[1], s * f[0] + c * f[1]
+        return -(self._n[0] * fx + self._n[1] * fy)
+
+    # ---- the control step ------------------------------------------------------------------
+    def step(self, t: float, q: np.ndarray, f_sensor: np.ndarray, des: Desired | None) -> Output:
+        c = self.cfg
+        q = np.asarray(q, float)
+        k = int(round(t / c.dt))
+        self._q_hist[k % HISTORY], self._k_hist[k % HISTORY] = q, k
+        qd_raw = np.zeros(2) if self._q_prev is None else (q - self._q_prev) / c.dt
+        self._q_prev = q
+        qd = self._vel(qd_raw, self._qd)  # Euler + 2nd-order Butterworth (section X-A)
+
+        if self._q_hold is None:
+            self._q_hold = q.copy()
+        lam = self._normal_force(q, np.asarray(f_sensor, float))
+        vision_age = t - self._t_vision
+
+        # INIT: zero the JR3 under a high-gain PD hold (theta_hat = 0, section X)
+        if t < c.init_time_s or self._offset is None or des is None or not des.active:
+            if t < c.init_time_s:
+                self._bias_sum += f_sensor
+                self._bias_n += 1
+                self._bias = self._bias_sum / self._bias_n
+            tau = np.asarray(c.hold_kp) * (self._q_hold - q) - np.asarray(c.hold_kd) * qd
+            return self._finish(
+                Output(tau=tau, phase=PHASE_INIT, lambda_meas=lam, vision_age_s=vision_age)
+            )
+
+        # force limit: latched safe stop
+        self._limit_count = self._limit_count + 1 if lam > c.force_limit_N else 0
+        if self._limit_count >= c.force_limit_samples:
+            self._stopped = True
+        if self._stopped:
+            tau = -np.asarray(c.stop_damping) * qd
+            return self._finish(
+                Output(tau=tau, phase=PHASE_STOP, lambda_meas=lam, vision_age_s=vision_age)
+            )
+
+        # contact detection with hysteresis
+        if self._contact:
+            self._off_count = self._off_count + 1 if lam < c.contact_off_N else 0
+            self._contact = self._off_count < c.contact_off_samples
+        else:
+            self._on_count = self._on_count + 1 if lam > c.contact_on_N else 0
+            self._contact = self._on_count >= c.contact_on_samples
+            if self._contact:
+                self._off_count = 0
+
+        # vision stale or lost: stop the trajectory, hold on the encoders
+        holding = vision_age > c.vision_timeout_s
+        if holding:
+            if self._hold is None:
+                base = self._last_desired or des
+                self._hold = Desired(
+                    base.x_sd.copy(),
+                    np.zeros(2),
+                    np.zeros(2),
+                    base.lambda_d,
+                    0.0,
+                    base.constrained,
+                )
+            des = self._hold
+        else:
+            self._hold = None
+            self._last_desired = des
+
+        out = self._law(t, q, qd, lam, des)
+        out.phase = (
+            PHASE_HOLD
+            if holding
+            else (
+                PHASE_CONSTRAINED
+                if self._constrained
+                else PHASE_CONTACT if self._contact else PHASE_FREE
+            )
+        )
+        out.vision_age_s = vision_age
+        return self._finish(out)
+
+    def _finish(self, out: Output) -> Output:
+        tau = out.tau
+        out.saturated = np.abs(tau) > self._lim
+        out.tau = np.clip(tau, -self._lim, self._lim)
+        out.in_contact = self._contact
+        out.theta_hat = self.theta_hat
+        return out
+
+    def _law(self, t: float, q: np.ndarray, qd: np.ndarray, lam: float, des: Desired) -> Output:
+        c, m = self.cfg, self.model
+        # fused image position and velocity (camera offset + encoder prediction), eqs. (7)-(9)
+        J = m.jacobian(q)
+        A = m.A
+        AJ = A @ J
+        x_s = m.image(q) + self._offset
+        x_s_dot = AJ @ qd
+        # visual errors and manifold, eq. (13)
+        dx = x_s - des.x_sd
+        dxd = x_s_dot - des.x_sd_dot
+        S_s = dxd + c.alpha * dx
+        if self._t_start is None:  # visual t0: S_sd = S_s(t0) exp(-kappa_s (t - t0))
+            self._t_start, self._S_s0 = t, S_s.copy()
+        decay_s = math.exp(-c.kappa_s * (t - self._t_start))
+        S_sd = self._S_s0 * decay_s
+        S_sd_dot = -c.kappa_s * S_sd
+        S_sdelta = S_s - S_sd
+        self._I_s += S_sdelta * c.dt
+        self._I_sgn_s += np.sign(S_sdelta) * c.dt
+        x_r_dot = (
+            des.x_sd_dot
+            - c.alpha * dx
+            + S_sd
+            - c.gamma_s1 * self._I_s
+            - c.gamma_s2 * self._I_sgn_s
+        )  # (13)
+        S_vs = S_sdelta + c.gamma_s1 * self._I_s + c.gamma_s2 * self._I_sgn_s  # (15)
+        x_r_ddot = (
+            des.x_sd_ddot
+            - c.alpha * dxd
+            + S_sd_dot
+            - c.gamma_s1 * S_sdelta
+            - c.gamma_s2 * np.tanh(c.v_s * S_sdelta)
+        )  # (23)
+
+        # J_Rinv_hat = J_hat^-1 R^-1 alpha_h^-1 (10) and its time derivative
+        J_inv = _inv2(J)
+        A_inv = _inv2(A)
+        J_Rinv = J_inv @ A_inv
+        J_dot = m.jacobian_dot(q, qd)
+        J_Rinv_dot = -J_inv @ J_dot @ J_Rinv
+
+        # constraint: Q, J_phi (normalised) and their derivatives (section VI)
+        constrained = des.constrained
+        if constrained and not self._constrained:  # t0 of the force manifold
+            self._t0_F, self._dF, self._I_F, self._I_sgn_F, self._S_F0 = t, 0.0, 0.0, 0.0, 0.0
+        self._constrained = constrained
+        if constrained:
+            Jphi = self._n @ J  # J_phi = n^T J_hat (1x2) [m/rad]
+            Jphi_dot = self._n @ J_dot
+            norm = math.hypot(Jphi[0], Jphi[1])
+            Jn = Jphi / norm  # normalised J_phi
+            Jn_dot = (Jphi_dot - Jn * (Jn @ Jphi_dot)) / norm
+            Q = np.eye(2) - np.outer(Jn, Jn)  # Q J_phi^T = 0
+            Q_dot = -(np.outer(Jn_dot, Jn) + np.outer(Jn, Jn_dot))
+            # force errors and manifold, eq. (14); lambda_d never below the contact minimum
+            lam_d = max(des.lambda_d, c.min_contact_force_N)
+            d_lam = lam - lam_d
+            self._dF += d_lam * c.dt
+            S_Fd = self._S_F0 * math.exp(-c.kappa_F * (t - self._t0_F))
+            S_Fd_dot = -c.kappa_F * S_Fd
+            S_Fdelta = self._dF - S_Fd
+            self._I_F += S_Fdelta * c.dt
+            self._I_sgn_F += math.copysign(1.0, S_Fdelta) * c.dt if S_Fdelta else 0.0
+            q_rf_dot = self._dF - S_Fd + c.gamma_F1 * self._I_F + c.gamma_F2 * self._I_sgn_F
+            S_vF = q_rf_dot  # (15): S_vF = S_Fdelta + gamma_F1 int + gamma_F2 int sgn
+            q_rf_ddot = (
+                d_lam - S_Fd_dot + c.gamma_F1 * S_Fdelta + c.gamma_F2 * math.tanh(c.v_f * S_Fdelta)
+            )  # (24)
+        else:  # free motion: Q = I, J_phi = 0
+            Jphi = Jn = Jn_dot = np.zeros(2)
+            Q, Q_dot = np.eye(2), np.zeros((2, 2))
+            d_lam = S_Fdelta = q_rf_dot = S_vF = q_rf_ddot = 0.0
+
+        # uncalibrated nominal reference and joint error surface, eqs. (16)-(17)
+        QJ = Q @ J_Rinv
+        q_r_dot = QJ @ x_r_dot + c.beta * Jn * q_rf_dot
+        S_q = qd - q_r_dot
+        # continuous part of its derivative, eq. (22)
+        q_r_ddot = (
+            QJ @ x_r_ddot
+            + Q_dot @ J_Rinv @ x_r_dot
+            + Q @ J_Rinv_dot @ x_r_dot
+            + c.beta * (Jn * q_rf_ddot + Jn_dot * q_rf_dot)
+        )
+
+        # regressor, evaluated at the nominal references (25), (31)
+        Y = self._regressor(q, qd, q_r_dot, q_r_ddot, J, S_q, constrained)
+        tau = -self._Kd * S_q + Y @ self.theta_hat  # (27) / (32)
+        if constrained:
+            tau += Jphi * (-lam_d + c.eta * self._dF)  # J_phi+^T (-lambda_d + eta dF)
+            tau += c.beta * Jn * (math.tanh(c.v_f * S_Fdelta) + c.eta * self._I_sgn_F)
+        self.theta_hat = self.theta_hat - c.Gamma * c.dt * (Y.T @ S_q)  # (28) / (33)
+
+        return Output(
+            tau=tau,
+            x_s=x_s,
+            x_s_dot=x_s_dot,
+            delta_x_s=dx,
+            delta_x_s_dot=dxd,
+            s_s_delta=S_sdelta,
+            s_vs=S_vs,
+            lambda_meas=lam,
+            delta_lambda=d_lam,
+            delta_f=self._dF,
+            s_f_delta=S_Fdelta,
+            s_vf=S_vF,
+            s_q_hat=S_q,
+            q_dot_r=q_r_dot,
+        )
+
+    def _regressor(self, q, qd, q_r_dot, q_r_ddot, J, S_q, constrained: bool) -> np.ndarray:
+        """[Y_b(q, q_r_dot, q_r_ddot) | J^T E J q_dot (B_t) | T2: diag(q_r_dot) | Y_f]."""
+        cols = [self.Y_dyn(q, q_r_dot, q_r_ddot)]
+        if constrained:  # viscous contact friction J^T B_t J q_dot, B_t symmetric, eq. (1)
+            v = J @ qd
+            cols.append(np.column_stack([J[0] * v[0], J[0] * v[1] + J[1] * v[0], J[1] * v[1]]))
+        else:
+            cols.append(np.zeros((2, 3)))
+        if self.cfg.theorem == 2:  # sigma_12 q_dot_r and the LuGre regressor Y_f, eq. (31)
+            th = np.tanh(self.cfg.xi_f * S_q)
+            cols.append(np.diag(q_r_dot))
+            cols.append(np.diag(np.abs(qd) * th))
+            cols.append(np.diag(th))
+        return np.hstack(cols)

@@ -1,0 +1,348 @@
+"""ROS shell around :class:`visforce_control.constrained_control.VisualForceController`, 1 kHz.
+
+Subscribes:
+  /joint_states          sensor_msgs/JointState               encoder positions, 1 kHz
+  /jr3/wrench            geometry_msgs/WrenchStamped          JR3, sensor frame, 1 kHz
+  /tracker/features      visforce_msgs/ImageFeatures          marker pixel, 30 Hz, capture stamp
+  /camera/camera_info    sensor_msgs/CameraInfo               tells which frames to expect
+  /trajectory/desired    visforce_msgs/VisualForceTrajectory  x_sd, lambda_d, phase
+Publishes:
+  /joint_effort_cmd      visforce_msgs/JointEffortCommand     stamp = the state it answers
+  /controller/state      visforce_msgs/VisualForceControllerState  every internal signal
+  /controller/hold       std_msgs/Bool                        HOLD flag, on change (latched)
+Services:
+  /controller/reset      std_srvs/Trigger                     restart (clears a force STOP)
+
+Clocks (``clock_mode``):
+  lockstep  answers state k when the state, the wrench and the trajectory sample stamped k
+            have all arrived, and every camera frame captured at or before t_k -
+            ``vision_delay_s`` has its features: a frame is used exactly ``vision_delay_s``
+            after capture, so runs are deterministic. A missing input is waited for at most
+            ``sync_timeout_s`` of wall time, then the step goes ahead without it (logged).
+  realtime  answers every state as it arrives, with the latest wrench, trajectory sample and
+            features (a frame is fused at its capture time from the encoder history, so its
+            latency is compensated), and reports the lateness of each answer.
+All gains are parameters with ranges, live-tunable (``visforce param set /controller K_d
+"[25.0, 2.0]"``); structural ones (theorem, estimate error) restart the controller core.
+"""
+
+from __future__ import annotations
+
+import bisect
+import time
+from typing import Any
+
+import numpy as np
+from geometry_msgs.msg import WrenchStamped
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import CameraInfo, JointState
+from std_msgs.msg import Bool
+from std_srvs.srv import Trigger
+
+from visforce_control.constrained_control import (
+    ControllerConfig,
+    Desired,
+    VisualForceController,
+)
+from visforce_msgs.msg import (
+    ImageFeatures,
+    JointEffortCommand,
+    VisualForceControllerState,
+    VisualForceTrajectory,
+)
+from visforce_tools.node_main import run_node
+from visforce_tools.params import P, declare
+
+NS = 1_000_000_000
+STRUCTURAL = {"theorem", "estimate_error", "estimate_signs", "dt", "velocity_cutoff_hz"}
+
+
+def _gain_params() -> list[P]:
+    cfg = ControllerConfig()
+    out = []
+    for name, (lo, hi) in ControllerConfig.RANGES.items():
+        default = getattr(cfg, name)
+        if isinstance(default, tuple):
+            default = [float(x) for x in default]
+            out.append(
+                P(
+                    name,
+                    default,
+                    f"{name} (see constrained_control.ControllerConfig)",
+                    lo,
+                    hi,
+                    length=len(default),
+                )
+            )
+        else:
+            out.append(
+                P(name, default, f"{name} (see constrained_control.ControllerConfig)", lo, hi)
+            )
+    return out
+
+
+PARAMS = [
+    P("clock_mode", "lockstep", "lockstep or realtime", choices=("lockstep", "realtime")),
+    P("vision_delay_s", 0.030, "lockstep: a frame is used this long after capture [s]", 0.0, 1.0),
+    P("sync_timeout_s", 2.0, "lockstep: wall wait for a missing input [s]", 0.01, 60.0),
+    P("joint_names", ["joint1", "joint2"], "joint names, in command order", length=2),
+    *_gain_params(),
+]
+
+
+def _ns(stamp: Any) -> int:
+    return stamp.sec * NS + stamp.nanosec
+
+
+class ControllerNode(Node):
+    def __init__(self) -> None:
+        super().__init__("controller")
+        self.p = declare(self, PARAMS, self._on_change)
+        self.lockstep = self.p["clock_mode"] == "lockstep"
+        self.ctrl = VisualForceController(self._config())
+        reliable = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
+        self.pub_cmd = self.create_publisher(JointEffortCommand, "joint_effort_cmd", reliable)
+        self.pub_state = self.create_publisher(
+            VisualForceControllerState, "controller/state", reliable
+        )
+        self.create_subscription(JointState, "joint_states", self._on_state, reliable)
+        self.create_subscription(WrenchStamped, "jr3/wrench", self._on_wrench, reliable)
+        self.create_subscription(
+            ImageFeatures, "tracker/features", self._on_features, QoSProfile(depth=50)
+        )
+        self.create_subscription(
+            CameraInfo, "camera/camera_info", self._on_info, QoSProfile(depth=50)
+        )
+        self.create_subscription(
+            VisualForceTrajectory, "trajectory/desired", self._on_traj, reliable
+        )
+        self.pub_hold = self.create_publisher(
+            Bool,
+            "controller/hold",
+            QoSProfile(
+                depth=1,
+                reliability=ReliabilityPolicy.RELIABLE,
+                durability=DurabilityPolicy.TRANSIENT_LOCAL,
+            ),
+        )
+        self._hold = False
+        self.pub_hold.publish(Bool(data=False))
+        self.create_service(Trigger, "controller/reset", self._on_reset)
+        self._cmd = JointEffortCommand(name=list(self.p["joint_names"]))
+        self._reset_buffers()
+        self.lateness: list[float] = []
+        if self.lockstep:
+            self.create_timer(0.005, self._try_step)  # enforces sync_timeout_s
+        self.get_logger().info(
+            f"controller ready: Theorem {self.p['theorem']}, {self.p['clock_mode']} clock, "
+            f"{self.ctrl.n_params} adaptive parameters, estimate error "
+            f"{100 * self.p['estimate_error']:.0f} %"
+        )
+
+    # ---- configuration ---------------------------------------------------------------
+    def _config(self, values: dict | None = None) -> ControllerConfig:
+        v = {**self.p, **(values or {})}
+        kw = {}
+        for name in ControllerConfig.RANGES:
+            x = v[name]
+            kw[name] = tuple(float(e) for e in x) if isinstance(x, list) else x
+        return ControllerConfig(**kw)
+
+    def _on_change(self, changed: dict[str, Any]) -> str | None:
+        if {"clock_mode", "joint_names"} & changed.keys():
+            return "clock_mode and joint_names take effect only at start"
+        gains = {k: v for k, v in changed.items() if k in ControllerConfig.RANGES}
+        if not gains:
+            return None
+        try:
+            cfg = self._config(gains)
+            cfg.validate()
+        except (ValueError, TypeError) as exc:
+            return str(exc)
+        if STRUCTURAL & gains.keys():
+            self.ctrl = VisualForceController(cfg, self.ctrl.Y_dyn)
+            self.get_logger().info(f"restarted the controller core for {sorted(gains)}")
+        else:
+            self.ctrl.set_gains(**{k: getattr(cfg, k) for k in gains})
+        return None
+
+    def _reset_buffers(self) -> None:
+        self._states: dict[int, JointState] = {}
+        self._wrench: dict[int, np.ndarray] = {}
+        self._traj: dict[int, VisualForceTrajectory] = {}
+        self._last_wrench = np.zeros(3)
+        self._last_traj: VisualForceTrajectory | None = None
+        self._expected: list[int] = []  # capture stamps announced by camera_info
+        self._features: dict[int, ImageFeatures] = {}
+        self._waiting_since: float | None = None
+        self._next_k: int | None = None
+
+    # ---- inputs ------------------------------------------------------------------------
+    def _on_wrench(self, w: WrenchStamped) -> None:
+        f = w.wrench.force
+        value = np.array([f.x, f.y, f.z])
+        if not np.all(np.isfinite(value)):
+            self.get_logger().warn(
+                "/jr3/wrench: non-finite force ignored", throttle_duration_sec=1.0
+            )
+            return
+        self._last_wrench = value
+        if self.lockstep:
+            self._wrench[_ns(w.header.stamp)] = value
+            self._try_step()
+
+    def _on_traj(self, msg: VisualForceTrajectory) -> None:
+        self._last_traj = msg
+        if self.lockstep:
+            self._traj[_ns(msg.header.stamp)] = msg
+            self._try_step()
+
+    def _on_info(self, msg: CameraInfo) -> None:
+        if self.lockstep:
+            bisect.insort(self._expected, _ns(msg.header.stamp))
+
+    def _on_features(self, msg: ImageFeatures) -> None:
+        if self.lockstep:
+            self._features[_ns(msg.header.stamp)] = msg
+            self._try_step()
+        else:
+            self._apply_features(msg)
+
+    def _apply_features(self, msg: ImageFeatures) -> None:
+        if msg.status == ImageFeatures.TRACKING and len(msg.u) >= 1 and len(msg.v) >= 1:
+            ok = self.ctrl.vision(_ns(msg.header.stamp) / NS, np.array([msg.u[0], msg.v[0]]))
+            if not ok:
+                self.get_logger().warn(
+                    "/tracker/features: frame older than the encoder "
+                    "history or not finite, ignored",
+                    throttle_duration_sec=1.0,
+                )
+        else:
+            self.ctrl.lose_vision()
+
+    def _on_state(self, js: JointState) -> None:
+        if len(js.position) != 2 or not np.all(np.isfinite(js.position)):
+            self.get_logger().error(
+                f"/joint_states: need 2 finite positions, got {list(js.position)}; "
+                "not answered (the sim's watchdog applies its safe torque)",
+                throttle_duration_sec=1.0,
+            )
+            return
+        if self.lockstep:
+            self._states[_ns(js.header.stamp)] = js
+            self._try_step()
+        else:
+            self._compute(js, self._last_wrench, self._last_traj)
+            late = time.time() - _ns(js.header.stamp) / NS
+            self.lateness.append(late)
+
+    # ---- lockstep synchronisation ----------------------------------------------------
+    def _try_step(self) -> None:
+        while self._states:
+            k = min(self._states)
+            js = self._states[k]
+            missing = []
+            if k not in self._wrench:
+                missing.append("/jr3/wrench")
+            if k not in self._traj:
+                missing.append("/trajectory/desired")
+            horizon = k - int(self.p["vision_delay_s"] * NS)
+            due = [s for s in self._expected if s <= horizon]
+            if any(s not in self._features for s in due):
+                missing.append("/tracker/features")
+            if missing:
+                now = time.monotonic()
+                if self._waiting_since is None:
+                    self._waiting_since = now
+                if now - self._waiting_since < self.p["sync_timeout_s"]:
+                    return
+                self.get_logger().warn(
+                    f"step t={k / NS:.3f} s: no {', '.join(missing)} within "
+                    f"{self.p['sync_timeout_s']} s; going ahead without",
+                    throttle_duration_sec=1.0,
+                )
+            self._waiting_since = None
+            for s in due:  # frames are used in capture order, exactly vision_delay_s late
+                msg = self._features.pop(s, None)
+                if msg is not None:
+                    self._apply_features(msg)
+                else:
+                    self.ctrl.lose_vision()
+            self._expected = [s for s in self._expected if s > horizon]
+            wrench = self._wrench.pop(k, self._last_wrench)
+            traj = self._traj.pop(k, self._last_traj)
+            del self._states[k]
+            for buf in (self._wrench, self._traj):  # drop anything older than this step
+                for old in [s for s in buf if s < k]:
+                    del buf[old]
+            self._compute(js, wrench, traj)
+            if k % 1_000_000_000 == 0:
+                self.get_logger().info(
+                    f"t = {k / NS:.0f} s: buffers states {len(self._states)} wrench "
+                    f"{len(self._wrench)} traj {len(self._traj)} expected {len(self._expected)} "
+                    f"features {len(self._features)}"
+                )
+
+    # ---- the control step ------------------------------------------------------------
+    def _compute(self, js: JointState, force: np.ndarray, traj: VisualForceTrajectory | None):
+        t0 = time.perf_counter()
+        des = None
+        if traj is not None and traj.phase != VisualForceTrajectory.PHASE_IDLE:
+            des = Desired(
+                np.asarray(traj.x_sd, float),
+                np.asarray(traj.x_sd_dot, float),
+                np.asarray(traj.x_sd_ddot, float),
+                float(traj.lambda_d),
+                float(traj.lambda_d_dot),
+                traj.phase == VisualForceTrajectory.PHASE_CONSTRAINED,
+            )
+        t = _ns(js.header.stamp) / NS
+        out = self.ctrl.step(t, np.asarray(js.position, float), force, des)
+        cmd = self._cmd
+        cmd.header.stamp = js.header.stamp
+        cmd.effort = out.tau.tolist()
+        self.pub_cmd.publish(cmd)
+        m = VisualForceControllerState()
+        m.header.stamp = js.header.stamp
+        m.phase, m.theorem = out.phase, int(self.p["theorem"])
+        m.x_s, m.x_s_dot, m.delta_x_s, m.delta_x_s_dot = (
+            out.x_s,
+            out.x_s_dot,
+            out.delta_x_s,
+            out.delta_x_s_dot,
+        )
+        m.s_s_delta, m.s_vs = out.s_s_delta, out.s_vs
+        m.lambda_meas, m.delta_lambda = float(out.lambda_meas), float(out.delta_lambda)
+        m.delta_f, m.s_f_delta, m.s_vf = float(out.delta_f), float(out.s_f_delta), float(out.s_vf)
+        m.s_q_hat, m.q_dot_r = out.s_q_hat, out.q_dot_r
+        m.theta_hat = out.theta_hat.tolist()
+        m.tau, m.tau_saturated = out.tau, out.saturated.tolist()
+        m.vision_stale = out.phase == 4
+        if m.vision_stale != self._hold:  # the designer stops the task clock while we hold
+            self._hold = m.vision_stale
+            self.pub_hold.publish(Bool(data=self._hold))
+        m.vision_age_s = float(min(out.vision_age_s, 1e9))
+        m.compute_time_s = time.perf_counter() - t0
+        self.pub_state.publish(m)
+
+    def _on_reset(self, _req: Trigger.Request, resp: Trigger.Response) -> Trigger.Response:
+        self.ctrl.reset()
+        self._reset_buffers()
+        resp.success, resp.message = True, "controller reset (theta_hat = 0, INIT)"
+        return resp
+
+    def destroy_node(self) -> None:
+        if self.lateness:
+            a = np.asarray(self.lateness) * 1e3
+            print(
+                f"[controller] answer lateness over {a.size} states: p50 "
+                f"{np.percentile(a, 50):.3f} ms, p99 {np.percentile(a, 99):.3f} ms, "
+                f"misses > 2 ms: {int((a > 2.0).sum())}",
+                flush=True,
+            )
+        super().destroy_node()
+
+
+def main(args: list[str] | None = None) -> int:
+    return run_node(ControllerNode, args)

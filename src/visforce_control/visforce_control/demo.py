@@ -1,0 +1,147 @@
+"""`make demo`: the paper-1 task through the whole ROS graph, then its figures and metrics.
+
+    python -m visforce_control.demo [--clock lockstep|realtime] [--out runs] [--theorem 2]
+                                    [--duration 12.5] [--seed 0]
+
+Runs ``config/launch/paper_demo.launch.yaml`` with ``visforce launch`` (sim, tracker,
+designer, controller, recorder), shows a progress line, stops the graph when the sim has run
+``--duration`` of sim time, then writes ``runs/<stamp>/``: ``bag/`` (rosbag2, MCAP), the
+paper's figures and ``metrics.json``; ``runs/latest`` points to it. The nodes' output goes to
+``runs/<stamp>/launch.log``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime as dt
+import os
+import re
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+RTF_LINE = re.compile(r"after ([\d.]+) s of wall time \(real-time factor ([\d.]+)\)")
+PROGRESS = re.compile(r"\[sim\].*t = ([\d.]+) s")
+LATENESS = re.compile(
+    r"answer lateness over (\d+) states: p50 ([\d.]+) ms, p99 ([\d.]+) ms, "
+    r"misses > 2 ms: (\d+)"
+)
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="demo", description=__doc__.splitlines()[0])
+    ap.add_argument("--clock", choices=("lockstep", "realtime"), default="lockstep")
+    ap.add_argument("--out", default="runs")
+    ap.add_argument("--theorem", type=int, choices=(1, 2), default=2)
+    ap.add_argument("--duration", type=float, default=12.5)
+    ap.add_argument("--seed", type=int, default=0)
+    args = ap.parse_args(sys.argv[1:] if argv is None else argv)
+
+    from visforce_tools.ament import get_package_share_directory
+
+    share = Path(get_package_share_directory("visforce_tools"))
+    stamp = dt.datetime.now().strftime("%Y%m%d-%H%M%S")
+    run = Path(args.out).resolve() / stamp
+    run.mkdir(parents=True, exist_ok=True)
+    bag = run / "bag"
+    cmd = [
+        sys.executable,
+        "-m",
+        "visforce_tools.cli",
+        "launch",
+        str(share / "config/launch/paper_demo.launch.yaml"),
+        f"clock:={args.clock}",
+        f"sim_time:={'true' if args.clock == 'lockstep' else 'false'}",
+        f"bag:={bag}",
+        f"duration:={args.duration}",
+        f"theorem:={args.theorem}",
+        f"seed:={args.seed}",
+    ]
+    print(f"[demo] {args.clock} run of the paper's task (Theorem {args.theorem}) -> {run}")
+    log = open(run / "launch.log", "w")
+    proc = subprocess.Popen(
+        cmd,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+        start_new_session=True,
+        bufsize=1,
+    )
+    wall0 = time.monotonic()
+    sim_wall = rtf = None
+    lateness = None
+    done = False
+    try:
+        for line in proc.stdout:
+            log.write(line)
+            m = PROGRESS.search(line)
+            if m:
+                t = float(m.group(1))
+                el = time.monotonic() - wall0
+                print(
+                    f"\r[demo] sim t = {t:5.1f} / {args.duration:g} s, wall {el:5.1f} s",
+                    end="",
+                    flush=True,
+                )
+            m = RTF_LINE.search(line)
+            if m:
+                sim_wall, rtf = float(m.group(1)), float(m.group(2))
+                done = True
+                break
+            if "fatal" in line or "Traceback" in line:
+                print(f"\n[demo] {line.strip()}")
+        if done:
+            time.sleep(1.0)  # let the last messages reach the recorder
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGINT)
+        for line in proc.stdout:
+            log.write(line)
+            m = LATENESS.search(line)
+            if m:
+                lateness = m
+        proc.wait(timeout=30)
+        log.close()
+    print()
+    if not done:
+        print(f"[demo] the graph stopped before the end of the task; see {run / 'launch.log'}")
+        return 1
+    from visforce_control.reports import constrained_task
+
+    extra = {"clock": args.clock, "theorem": args.theorem}
+    if lateness is not None:
+        extra.update(
+            controller_lateness_p50_ms=float(lateness.group(2)),
+            controller_lateness_p99_ms=float(lateness.group(3)),
+            controller_misses_over_2ms=int(lateness.group(4)),
+        )
+    metrics = constrained_task(bag, run, wall_time_s=sim_wall, **extra)
+    if rtf is not None:
+        metrics["real_time_factor"] = rtf
+        (run / "metrics.json").write_text(__import__("json").dumps(metrics, indent=2) + "\n")
+    latest = run.parent / "latest"
+    if latest.is_symlink() or latest.exists():
+        latest.unlink()
+    latest.symlink_to(run.name)
+    keys = (
+        "force_rms_error_N",
+        "force_final_error_N",
+        "image_rms_error_px",
+        "image_max_error_px",
+        "torque_max_abs_Nm",
+        "torque_saturated_fraction",
+        "contact_lost_steps",
+        "sim_time_s",
+        "wall_time_s",
+        "real_time_factor",
+    )
+    for k in keys:
+        print(f"[demo] {k:28s} {metrics.get(k)}")
+    print(f"[demo] figures and metrics.json in {run} (runs/latest)")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

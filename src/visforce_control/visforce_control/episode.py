@@ -1,0 +1,189 @@
+"""Run the paper-1 task in-process, cores only (no DDS): station, camera, designer, controller.
+
+This is what ``make compare`` sweeps, and a quick way to tune. It reproduces the graph's
+timing: 1 ms steps; a camera frame every 33/34 steps, delivered to the controller
+``vision_delay_s`` after capture (the sim's 20 ms latency plus tracking); the designer's task
+clock starts at the first camera measurement and stops while the controller holds.
+
+Vision: ``"projection"`` uses the true marker pixel of each frame plus Gaussian noise of
+``pixel_noise_px`` (the tracker's measured error on rendered frames is about 0.1 px), so a
+sweep does not pay 7 ms of rendering per frame; ``"render"`` renders each frame and runs the
+real tracker on it.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from visforce_control.constrained_control import (
+    PHASE_HOLD,
+    ControllerConfig,
+    Desired,
+    VisualForceController,
+)
+from visforce_control.metrics import constrained_metrics
+from visforce_control.trajectory import PHASE_CONSTRAINED, Task
+
+
+@dataclass
+class EpisodeConfig:
+    task_file: str = ""  # default: config/tasks/paper_constrained.yaml
+    duration_s: float = 12.5
+    seed: int = 0
+    lugre: bool = True
+    jr3_noise: bool = True
+    vision: str = "projection"  # projection | render
+    pixel_noise_px: float = 0.1
+    vision_delay_s: float = 0.030
+    camera_rate_hz: float = 30.0
+    initial_q: tuple[float, float] = (-2.0866, 2.3787)
+    controller: ControllerConfig = field(default_factory=ControllerConfig)
+    baseline: bool = False  # non-adaptive PD image position + PI force (visforce_control.baseline)
+
+
+def default_task_file() -> Path:
+    here = Path(__file__).resolve()
+    for root in [*here.parents]:
+        cand = root / "config" / "tasks" / "paper_constrained.yaml"
+        if cand.is_file():
+            return cand
+    from visforce_tools.ament import get_package_share_directory
+
+    return (
+        Path(get_package_share_directory("visforce_tools")) / "config/tasks/paper_constrained.yaml"
+    )
+
+
+def run_episode(ec: EpisodeConfig, progress=None) -> tuple[dict, dict]:
+    """Run one episode; returns (metrics, series)."""
+    from visforce_sim.station import Station, StationConfig
+
+    station = Station(
+        StationConfig.from_dict(
+            {
+                "initial_q": list(ec.initial_q),
+                "lugre.enabled": ec.lugre,
+                "jr3.noise_enabled": ec.jr3_noise,
+            }
+        ),
+        seed=ec.seed,
+    )
+    task = Task.from_yaml(Path(ec.task_file or default_task_file()).read_text())
+    if ec.baseline:
+        from visforce_control.baseline import BaselineController
+
+        ctrl = BaselineController(ec.controller)
+    else:
+        ctrl = VisualForceController(ec.controller)
+    rng = np.random.default_rng(ec.seed + 1000)
+    renderer = tracker = None
+    if ec.vision == "render":
+        from visforce_sim.station import CameraRenderer
+        from visforce_vision.marker_tracker import MarkerTracker
+
+        renderer, tracker = CameraRenderer(station), MarkerTracker()
+
+    dt = 1e-3
+    n = int(round(ec.duration_s / dt))
+    delay = int(round(ec.vision_delay_s / dt))
+    pending: list[tuple[int, int, np.ndarray | None]] = []  # (deliver step, capture step, uv)
+    traj = None
+    t_task = 0.0
+    log = {
+        k: []
+        for k in (
+            "t",
+            "t_task",
+            "constrained",
+            "in_contact",
+            "normal_force",
+            "lambda_d",
+            "lambda_meas",
+            "marker_px",
+            "x_sd",
+            "x_s",
+            "tau",
+            "saturated",
+            "phase",
+            "q",
+        )
+    }
+    wall0 = time.perf_counter()
+    for k in range(n):
+        t = k * dt
+        q, _, _ = station.joint_state()
+        f, _ = station.wrench()
+        gt = station.ground_truth()
+        # camera: capture now, deliver after the delay
+        if k == 0 or int(k * dt * ec.camera_rate_hz + 1e-9) != int(
+            (k - 1) * dt * ec.camera_rate_hz + 1e-9
+        ):
+            if renderer is not None:
+                frame = renderer.render(station.render_qpos())
+                det = tracker.track_array(frame, "rgb8")
+                uv = np.array([det.u, det.v]) if det.status == 0 else None
+            else:
+                uv = gt.marker_pixel + rng.normal(0.0, ec.pixel_noise_px, 2)
+            pending.append((k + delay, k, uv))
+        while pending and pending[0][0] <= k:
+            _, kc, uv = pending.pop(0)
+            if uv is None:
+                ctrl.lose_vision()
+                continue
+            ctrl.vision(kc * dt, uv)
+            if traj is None:  # the designer's task clock starts at the first measurement
+                traj = task.bind(tuple(uv)) if task.starts_at_current else task.bind()
+        if traj is None:
+            des = None
+        else:
+            s = traj.sample(t_task)
+            des = Desired(
+                np.array(s.x_sd),
+                np.array(s.x_sd_dot),
+                np.array(s.x_sd_ddot),
+                s.lambda_d,
+                s.lambda_d_dot,
+                s.phase == PHASE_CONSTRAINED,
+            )
+        out = ctrl.step(t, q, f, des)
+        if traj is not None and out.phase != PHASE_HOLD:
+            t_task += dt
+        station.step(out.tau)
+        log["t"].append(t)
+        log["t_task"].append(t_task)
+        log["constrained"].append(bool(des is not None and des.constrained))
+        log["in_contact"].append(gt.in_contact)
+        log["normal_force"].append(gt.normal_force)
+        log["lambda_d"].append(des.lambda_d if des is not None else 0.0)
+        log["lambda_meas"].append(out.lambda_meas)
+        log["marker_px"].append(gt.marker_pixel.copy())
+        log["x_sd"].append(des.x_sd if des is not None else gt.marker_pixel.copy())
+        log["x_s"].append(out.x_s.copy())
+        log["tau"].append(out.tau.copy())
+        log["saturated"].append(out.saturated.copy())
+        log["phase"].append(out.phase)
+        log["q"].append(gt.q.copy())
+        if progress is not None and k % 500 == 0:
+            progress(k, n)
+    wall = time.perf_counter() - wall0
+    series = {k: np.asarray(v) for k, v in log.items()}
+    free_end = sum(s.duration_s for s in task.segments if s.phase != PHASE_CONSTRAINED)
+    metrics = constrained_metrics(
+        series["t"],
+        series["t_task"],
+        series["constrained"],
+        series["in_contact"],
+        series["normal_force"],
+        series["lambda_d"],
+        series["marker_px"],
+        series["x_sd"],
+        series["tau"],
+        series["saturated"],
+        free_end_s=free_end,
+        wall_time_s=wall,
+    )
+    return metrics, series
