@@ -1,0 +1,229 @@
+"""Unit tests of the adaptive visual/force controller core (no ROS)."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from visforce_control.constrained_control import (
+    PHASE_CONSTRAINED,
+    PHASE_FREE,
+    PHASE_HOLD,
+    PHASE_INIT,
+    PHASE_STOP,
+    ControllerConfig,
+    Desired,
+    VisualForceController,
+)
+from visforce_control.planar import ArmCameraModel
+from visforce_control.regressor import BaseRegressor
+
+pytestmark = pytest.mark.unit
+Q0 = np.array([-2.0866, 2.3787])
+
+
+@pytest.fixture(scope="module")
+def regressor() -> BaseRegressor:
+    return BaseRegressor()
+
+
+def _ctrl(regressor, **kw) -> VisualForceController:
+    return VisualForceController(replace(ControllerConfig(), **kw), regressor)
+
+
+def _des(x, constrained=False, lam=0.0) -> Desired:
+    return Desired(np.asarray(x, float), np.zeros(2), np.zeros(2), lam, 0.0, constrained)
+
+
+def _run_to_free(c: VisualForceController, q=Q0, f=np.zeros(3)) -> float:
+    """The INIT steps (t < init_time_s) with camera frames; returns the time of the last one:
+    the next step is the first of the law (its visual t0)."""
+    k, dt = 0, c.cfg.dt
+    while (k + 1) * dt < c.cfg.init_time_s - 1e-12:
+        out = c.step(k * dt, q, f, _des(c.model.image(q)))
+        c.vision(k * dt, c.model.image(q))
+        assert out.phase == PHASE_INIT
+        k += 1
+    return k * dt
+
+
+def test_regressor_reproduces_rnea(regressor) -> None:
+    import pinocchio as pin
+
+    theta = regressor.true_parameters()
+    rng = np.random.default_rng(5)
+    for _ in range(20):
+        q, v, a = (rng.uniform(-3, 3, 2) for _ in range(3))
+        tau = pin.rnea(regressor.model, regressor.data, q, v, a)
+        assert np.allclose(regressor(q, v, a) @ theta, tau, atol=1e-10)
+    assert regressor.p == 4  # planar 2R, horizontal: four base inertial parameters
+
+
+def test_orthogonality_Q_J_phi_and_projector(regressor) -> None:
+    c = _ctrl(regressor)
+    rng = np.random.default_rng(0)
+    for _ in range(50):
+        q = rng.uniform(-3, 3, 2)
+        J = c.model.jacobian(q)
+        Jphi = np.array([1.0, 0.0]) @ J
+        Jn = Jphi / np.linalg.norm(Jphi)
+        Q = np.eye(2) - np.outer(Jn, Jn)
+        assert np.allclose(Q @ Jphi, 0.0, atol=1e-12)  # Q J_phi^T = 0
+        assert np.allclose(Q @ Q, Q, atol=1e-12)  # idempotent
+
+
+def test_manifolds_against_a_hand_calculation(regressor) -> None:
+    """One free-motion step: S_s, S_s_delta, S_vs and the reference by hand (eqs. 13, 15)."""
+    cfg = dict(alpha=5.0, gamma_s1=0.1, gamma_s2=0.1, kappa_s=20.0)
+    c = _ctrl(regressor, **cfg)
+    t0 = _run_to_free(c)
+    # first step of the task: the decaying S_sd equals S_s, so S_s_delta = 0 (sliding at t0)
+    x_sd = c.model.image(Q0) + np.array([3.0, -2.0])
+    out0 = c.step(t0 + 1e-3, Q0, np.zeros(3), _des(x_sd))
+    dx = c.model.image(Q0) + c._offset - x_sd
+    assert np.allclose(out0.delta_x_s, dx)
+    assert np.allclose(out0.s_s_delta, 0.0, atol=1e-12)
+    S_s0 = out0.delta_x_s_dot + 5.0 * out0.delta_x_s
+    # next step, same state: S_sd has decayed by exp(-kappa dt)
+    out1 = c.step(t0 + 2e-3, Q0, np.zeros(3), _des(x_sd))
+    S_s1 = out1.delta_x_s_dot + 5.0 * out1.delta_x_s
+    S_sdelta = S_s1 - S_s0 * math.exp(-20.0 * 1e-3)
+    assert np.allclose(out1.s_s_delta, S_sdelta, atol=1e-9)
+    I = S_sdelta * 1e-3  # integral of S_s_delta (first sample was 0)
+    Isgn = np.sign(S_sdelta) * 1e-3
+    assert np.allclose(out1.s_vs, S_sdelta + 0.1 * I + 0.1 * Isgn, atol=1e-9)  # (15)
+    # free motion: q_dot_r = J_Rinv_hat x_dot_r with x_dot_r from (13)
+    x_r_dot = -5.0 * out1.delta_x_s + S_s0 * math.exp(-20.0 * 1e-3) - 0.1 * I - 0.1 * Isgn
+    J_Rinv = np.linalg.inv(c.model.jacobian(Q0)) @ np.linalg.inv(c.model.A)
+    assert np.allclose(out1.q_dot_r, J_Rinv @ x_r_dot, atol=1e-9)
+
+
+def test_force_manifold_hand_calculation(regressor) -> None:
+    c = _ctrl(regressor, gamma_F1=0.5, gamma_F2=0.2, kappa_F=20.0, min_contact_force_N=0.0)
+    t = _run_to_free(c)
+    x = c.model.image(Q0)
+    # a sensor reading that means 3 N of normal force from the wall: f_wall = -R f_sensor
+    c12 = Q0[0] + Q0[1]
+    R = np.array([[math.cos(c12), -math.sin(c12)], [math.sin(c12), math.cos(c12)]])
+    f_sensor = np.append(R.T @ np.array([-3.0, 0.0]), 0.0)
+    dF = 0.0
+    for i in range(3):
+        t += 1e-3
+        out = c.step(t, Q0, f_sensor, _des(x, constrained=True, lam=2.0))
+        assert out.phase == PHASE_CONSTRAINED
+        assert out.lambda_meas == pytest.approx(3.0, abs=1e-9)
+        dF += (3.0 - 2.0) * 1e-3  # Delta F = int Delta lambda
+        assert out.delta_lambda == pytest.approx(1.0)
+        assert out.delta_f == pytest.approx(dF)
+    # S_Fd = S_F(t0) e^.. = 0 (t0 at the switch), so S_F_delta = Delta F; S_vF by (14)-(15)
+    assert out.s_f_delta == pytest.approx(dF)
+    I_F = 1e-3 * (1e-3 + 2e-3 + 3e-3)
+    assert out.s_vf == pytest.approx(dF + 0.5 * I_F + 0.2 * 3e-3, rel=1e-9)
+
+
+def _toy_lyapunov_run(regressor, steps=1500):
+    """Perfect knowledge, no friction, no constraint: a joint-space plant H q'' + C q' = tau
+    integrated with Pinocchio, the controller's own model and camera (no estimate error)."""
+    import pinocchio as pin
+
+    c = _ctrl(
+        regressor,
+        estimate_error=0.0,
+        theorem=1,
+        Gamma=0.5,
+        gamma_s1=0.5,
+        gamma_s2=0.0,
+        init_time_s=0.0,
+    )
+    model, data = regressor.model, regressor.data
+    theta = regressor.true_parameters()
+    q, v = Q0.copy(), np.zeros(2)
+    x0 = c.model.image(q)
+    V = []
+    dt = 1e-3
+    for k in range(steps):
+        t = k * dt
+        c.vision(t - dt, c.model.image(q)) if k else None
+        c._q_hist[k % 1024], c._k_hist[k % 1024] = q, k
+        c.vision(t, c.model.image(q))
+        goal = x0 + np.array([10.0 * (1 - math.cos(t)), 8.0 * math.sin(0.5 * t)])
+        des = Desired(
+            goal,
+            np.array([10 * math.sin(t), 4 * math.cos(0.5 * t)]),
+            np.array([10 * math.cos(t), -2 * math.sin(0.5 * t)]),
+            0.0,
+            0.0,
+            False,
+        )
+        c._qd = v.copy()  # perfect velocity for the toy plant
+        c._vel = lambda raw, out, v=v: v.copy()
+        out = c.step(t, q, np.zeros(3), des)
+        S = out.s_q_hat
+        H = pin.crba(model, data, q)
+        H = np.triu(H) + np.triu(H, 1).T
+        dtheta = c.theta_hat[: regressor.p] - theta
+        V.append(0.5 * S @ H @ S + 0.5 * dtheta @ dtheta / c.cfg.Gamma)
+        a = pin.aba(model, data, q, v, out.tau)
+        v = v + a * dt
+        q = q + v * dt
+    return np.array(V)
+
+
+def test_adaptation_sign_lyapunov_does_not_increase(regressor) -> None:
+    V = _toy_lyapunov_run(regressor)
+    steps = np.diff(V[5:])
+    assert V[-1] < V[5], "V must fall overall"
+    # discrete-time integration noise aside, V never grows
+    assert np.max(steps) <= 1e-6 * max(1.0, V[5]), np.max(steps)
+
+
+def test_vision_stale_holds_and_force_limit_stops(regressor) -> None:
+    c = _ctrl(regressor, vision_timeout_s=0.05, force_limit_N=10.0, force_limit_samples=3)
+    t = _run_to_free(c)
+    x = c.model.image(Q0)
+    for _ in range(80):  # no frames for 80 ms > 50 ms
+        t += 1e-3
+        out = c.step(t, Q0, np.zeros(3), _des(x + 5.0))
+    assert out.phase == PHASE_HOLD
+    c.vision(t, x)
+    t += 1e-3
+    assert c.step(t, Q0, np.zeros(3), _des(x)).phase == PHASE_FREE
+    c12 = Q0[0] + Q0[1]
+    R = np.array([[math.cos(c12), -math.sin(c12)], [math.sin(c12), math.cos(c12)]])
+    big = np.append(R.T @ np.array([-12.0, 0.0]), 0.0)
+    for _ in range(3):
+        t += 1e-3
+        c.vision(t, x)
+        out = c.step(t, Q0, big, _des(x, constrained=True, lam=5.0))
+    assert out.phase == PHASE_STOP
+    t += 1e-3
+    c.vision(t, x)
+    assert c.step(t, Q0, np.zeros(3), _des(x)).phase == PHASE_STOP, "the stop is latched"
+
+
+def test_torque_saturation_and_config_validation(regressor) -> None:
+    c = _ctrl(regressor, K_d=(400.0, 400.0))
+    t = _run_to_free(c)
+    saturated = False
+    for _ in range(100):  # a 50 px error: once S_sd has decayed the PD asks for too much
+        t += 1e-3
+        c.vision(t, c.model.image(Q0))
+        out = c.step(t, Q0, np.zeros(3), _des(c.model.image(Q0) + 50.0))
+        assert np.all(np.abs(out.tau) <= np.array([7.16, 3.82]) + 1e-12)
+        saturated |= bool(out.saturated.any())
+    assert saturated
+    with pytest.raises(ValueError, match="beta"):
+        replace(ControllerConfig(), beta=-1.0).validate()
+    with pytest.raises(ValueError, match="hysteresis"):
+        replace(ControllerConfig(), contact_off_N=2.0, contact_on_N=1.0).validate()
+    assert _ctrl(regressor).step(0.0, Q0, np.zeros(3), None).phase == PHASE_INIT
+
+
+def test_estimated_model_is_off_by_the_configured_fraction() -> None:
+    n, e = ArmCameraModel(), ArmCameraModel.perturbed(0.1, (1, -1, 1, 1, -1, 1))
+    assert e.l1 == pytest.approx(1.1 * n.l1) and e.l2 == pytest.approx(0.9 * n.l2)
+    assert e.theta == pytest.approx(0.9 * n.theta)
+    assert abs(n.alpha_h) == pytest.approx(478.374, abs=1e-3)
