@@ -263,13 +263,6 @@ class ControllerNode(Node):
                     throttle_duration_sec=1.0,
                 )
             self._waiting_since = None
-            for s in due:  # frames are used in capture order, exactly vision_delay_s late
-                msg = self._features.pop(s, None)
-                if msg is not None:
-                    self._apply_features(msg)
-                else:
-                    self.ctrl.lose_vision()
-            self._expected = [s for s in self._expected if s > horizon]
             wrench = self._wrench.pop(k, self._last_wrench)
             traj = self._traj.pop(k, self._last_traj)
             del self._states[k]
@@ -277,12 +270,15 @@ class ControllerNode(Node):
                 for old in [s for s in buf if s < k]:
                     del buf[old]
             self._compute(js, wrench, traj)
-            if k % 1_000_000_000 == 0:
-                self.get_logger().info(
-                    f"t = {k / NS:.0f} s: buffers states {len(self._states)} wrench "
-                    f"{len(self._wrench)} traj {len(self._traj)} expected {len(self._expected)} "
-                    f"features {len(self._features)}"
-                )
+            # frames due now are fused after this step (the encoder history then holds their
+            # capture time) and act from the next step on, in capture order
+            for s in due:
+                msg = self._features.pop(s, None)
+                if msg is not None:
+                    self._apply_features(msg)
+                else:
+                    self.ctrl.lose_vision()
+            self._expected = [s for s in self._expected if s > horizon]
 
     # ---- the control step ------------------------------------------------------------
     def _compute(self, js: JointState, force: np.ndarray, traj: VisualForceTrajectory | None):
