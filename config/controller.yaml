@@ -11,7 +11,7 @@ controller:
     sync_timeout_s: 2.0
     K_d: [20.0, 4.0]         # Table I: [20, 1.65]; joint 2 needs more than its LuGre stiction (0.12 N m) / 1.65
     alpha: 5.0
-    beta: 4.0                # Table I: 0.1; the normal direction needs damping against the stiff wall
+    beta: 2.0                # Table I: 0.1; more normal damping on the stiff wall (4.0 is unstable at touchdown)
     eta: 0.3
     gamma_s1: 2.0            # Table I: 0.1; integral action against joint and contact friction
     gamma_s2: 2.0            # Table I: 0.1
@@ -26,6 +26,7 @@ controller:
     tau_limit: [7.16, 3.82]  # Yaskawa SGM-08A314 / SGM-04U3B4L peak torques [N m]
     dt: 0.001
     velocity_cutoff_hz: 20.0 # 2nd-order Butterworth on the Euler-differenced encoders (section X-A)
+    force_cutoff_hz: 0.0     # low-pass on lambda (0: off; its lag destabilises the force loop)
     init_time_s: 0.3         # JR3 bias zeroing under the high-gain PD hold
     hold_kp: [150.0, 15.0]
     hold_kd: [8.0, 0.8]
@@ -34,8 +35,9 @@ controller:
     contact_off_N: 0.2
     contact_off_samples: 50
     min_contact_force_N: 1.5 # constrained phases track max(lambda_d, this): at 0 N the probe floats off
-    force_limit_N: 30.0      # above this for force_limit_samples steps: latched safe stop
-    force_limit_samples: 5
+    seek_px: 1.0             # a constrained phase before contact: free law, target 1 px into the surface
+    force_limit_N: 40.0      # above this for force_limit_samples steps: latched safe stop
+    force_limit_samples: 20  # 20 ms: a touchdown impact (20-40 N for a few ms, GUIDE.md) is no overload
     stop_damping: [4.0, 0.4]
     vision_timeout_s: 0.15   # vision older than this: HOLD on the encoders
     surface_normal: [1.0, 0.0]  # the wall's normal in the base frame, into free space

@@ -9,7 +9,8 @@ sim:
     publish_ground_truth: true    # /sim/ground_truth, for tests and reports only
 
     lockstep:
-      command_timeout_s: 0.25     # [s wall] wait for the command answering a state; then safe torque
+      command_timeout_s: 2.0      # [s wall] wait for the command answering a state; then safe torque
+                                  # (generous: a loaded machine must not change a lockstep run)
       start_timeout_s: 10.0       # [s wall] wait this long for a controller before stepping alone
     realtime:
       command_timeout_s: 0.005    # [s] no fresh command for this long -> safe torque (5 ms)

@@ -10,6 +10,7 @@ import pytest
 
 from visforce_control.constrained_control import (
     PHASE_CONSTRAINED,
+    PHASE_CONTACT,
     PHASE_FREE,
     PHASE_HOLD,
     PHASE_INIT,
@@ -38,10 +39,11 @@ def _des(x, constrained=False, lam=0.0) -> Desired:
     return Desired(np.asarray(x, float), np.zeros(2), np.zeros(2), lam, 0.0, constrained)
 
 
-def _run_to_free(c: VisualForceController, q=Q0, f=np.zeros(3)) -> float:
+def _run_to_free(c: VisualForceController, q=Q0, f=None) -> float:
     """The INIT steps (t < init_time_s) with camera frames; returns the time of the last one:
     the next step is the first of the law (its visual t0)."""
     k, dt = 0, c.cfg.dt
+    f = np.zeros(3) if f is None else f
     while (k + 1) * dt < c.cfg.init_time_s - 1e-12:
         out = c.step(k * dt, q, f, _des(c.model.image(q)))
         c.vision(k * dt, c.model.image(q))
@@ -109,8 +111,11 @@ def test_force_manifold_hand_calculation(regressor) -> None:
     c12 = Q0[0] + Q0[1]
     R = np.array([[math.cos(c12), -math.sin(c12)], [math.sin(c12), math.cos(c12)]])
     f_sensor = np.append(R.T @ np.array([-3.0, 0.0]), 0.0)
+    for _ in range(c.cfg.contact_on_samples):  # contact is detected first (hysteresis)
+        t += 1e-3
+        assert c.step(t, Q0, f_sensor, _des(x)).phase in (PHASE_FREE, PHASE_CONTACT)
     dF = 0.0
-    for i in range(3):
+    for _ in range(3):  # then the constrained phase switches the force terms on: t0
         t += 1e-3
         out = c.step(t, Q0, f_sensor, _des(x, constrained=True, lam=2.0))
         assert out.phase == PHASE_CONSTRAINED

@@ -113,9 +113,12 @@ def test_gains_live_with_ranges_and_stale_vision_holds(ros, root) -> None:
 def test_force_limit_stops_the_robot(ros, root) -> None:
     node = ros.node("controller_stop_test")
     st = FakeStation(node)
-    _start(ros, root, "force_limit_N:=10.0")
+    _start(ros, root, "force_limit_N:=10.0", "force_limit_samples:=3")
     assert wait_for(st.ready, 20.0)
-    for _ in range(350):
+    for _ in range(350):  # INIT zeroes the JR3; a constrained phase without contact: FREE
+        st.step(phase=3, force_normal=0.0)
+    assert st.states.messages[-1].phase == VisualForceControllerState.PHASE_FREE
+    for _ in range(30):  # contact (2 N > 1 N for 5 steps): the force terms switch on
         st.step(phase=3, force_normal=2.0)
     assert st.states.messages[-1].phase == VisualForceControllerState.PHASE_CONSTRAINED
     for _ in range(10):

@@ -12,6 +12,7 @@ launch:
 - arg: {name: duration, default: "12.5", description: "sim time to run [s]"}
 - arg: {name: theorem, default: "2", description: "1 or 2 (with LuGre compensation)"}
 - arg: {name: seed, default: "0", description: "sim noise seed"}
+- arg: {name: task, default: "", description: "task file (empty: the paper's task)"}
 - arg: {name: config, default: "$(find-pkg-share visforce_tools)/config", description: "parameter files"}
 - node:
     pkg: visforce_tools
@@ -37,6 +38,7 @@ launch:
     param:
     - {from: $(var config)/designer.yaml}
     - {name: sim_clock, value: $(var sim_time)}
+    - {name: task_file, value: "$(var task)"}
 - node:
     pkg: visforce_control
     exec: controller

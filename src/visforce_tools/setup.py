@@ -50,6 +50,9 @@ setup(
         "console_scripts": [
             "talker = visforce_tools.demo_nodes:talker_main",
             "listener = visforce_tools.demo_nodes:listener_main",
+            "recorder = visforce_tools.recorder_node:main",
+            "player = visforce_tools.player_node:main",
+            "bag_bench = visforce_tools.bag_bench:main",
         ],
     },
 )

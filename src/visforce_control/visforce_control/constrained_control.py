@@ -46,7 +46,8 @@ Conventions (documented deviations from the paper's notation):
 
 Phases: INIT (zero the JR3 bias under a high-gain joint PD, theta_hat = 0), FREE (Q = I,
 J_phi = 0), CONTACT (contact detected with hysteresis in a free phase; the free law still
-acts), CONSTRAINED (the designer's constrained phases: force terms on), HOLD (vision stale or
+acts), CONSTRAINED (a constrained phase of the designer *and* contact detected: force terms
+on; before contact the free law seeks the surface ``seek_px`` beyond the target), HOLD (vision stale or
 lost: the reference freezes and x_s comes from the encoders), STOP (normal force above the
 limit: latched damping stop). Nothing here imports rclpy.
 """
@@ -89,6 +90,7 @@ class ControllerConfig:
     tau_limit: tuple[float, float] = (7.16, 3.82)  # [N m] drive peak torques
     dt: float = 0.001  # [s] control period
     velocity_cutoff_hz: float = 20.0  # Butterworth on the Euler-differenced encoders
+    force_cutoff_hz: float = 0.0  # 2nd-order low-pass on lambda (0: off)
     init_time_s: float = 0.3  # JR3 bias zeroing under the PD hold
     hold_kp: tuple[float, float] = (150.0, 15.0)  # [N m/rad] high-gain joint PD (INIT)
     hold_kd: tuple[float, float] = (8.0, 0.8)  # [N m s/rad]
@@ -97,8 +99,9 @@ class ControllerConfig:
     contact_off_N: float = 0.2  # contact lost below this ...
     contact_off_samples: int = 50  # ... for this many steps
     min_contact_force_N: float = 0.5  # constrained phases track max(lambda_d, this)
-    force_limit_N: float = 30.0  # stop above this normal force ...
-    force_limit_samples: int = 5  # ... for this many steps
+    seek_px: float = 1.0  # constrained phase before contact: free law, target this far into it
+    force_limit_N: float = 40.0  # stop above this normal force ...
+    force_limit_samples: int = 20  # ... for this many steps (touchdown spikes are shorter)
     stop_damping: tuple[float, float] = (4.0, 0.4)  # [N m s/rad] in STOP
     vision_timeout_s: float = 0.15  # vision older than this -> HOLD
     surface_normal: tuple[float, float] = (1.0, 0.0)  # n: base frame, into free space
@@ -123,7 +126,7 @@ class ControllerConfig:
         "K_d": (0.0, 500.0),
         "tau_limit": (0.01, 100.0),
         "dt": (1e-4, 0.01),
-        "velocity_cutoff_hz": (1.0, 400.0),
+        "velocity_cutoff_hz": (1.0, 400.0), "force_cutoff_hz": (0.0, 400.0),
         "init_time_s": (0.0, 10.0),
         "hold_kp": (0.0, 5000.0),
         "hold_kd": (0.0, 500.0),
@@ -132,7 +135,7 @@ class ControllerConfig:
         "contact_off_N": (0.0, 100.0),
         "contact_off_samples": (1, 10000),
         "force_limit_N": (0.1, 200.0),
-        "min_contact_force_N": (0.0, 50.0),
+        "min_contact_force_N": (0.0, 50.0), "seek_px": (0.0, 20.0),
         "force_limit_samples": (1, 10000),
         "stop_damping": (0.0, 100.0),
         "vision_timeout_s": (0.001, 10.0),
@@ -243,6 +246,8 @@ class VisualForceController:
         self._lim = np.asarray(c.tau_limit, float)
         self.theta_hat = np.zeros(self.n_params)  # theta_hat(t0) = 0 (section X)
         self._vel = Butterworth2(c.velocity_cutoff_hz, c.dt, 2)
+        self._flt = Butterworth2(c.force_cutoff_hz, c.dt, 1) if c.force_cutoff_hz > 0 else None
+        self._lam_buf = np.zeros(1)
         self._qd = np.zeros(2)
         self._q_prev: np.ndarray | None = None
         self._q_hist = np.zeros((HISTORY, 2))
@@ -304,6 +309,8 @@ class VisualForceController:
         if self._q_hold is None:
             self._q_hold = q.copy()
         lam = self._normal_force(q, np.asarray(f_sensor, float))
+        if self._flt is not None and t >= c.init_time_s:
+            lam = float(self._flt(np.array([lam]), self._lam_buf)[0])
         vision_age = t - self._t_vision
 
         # INIT: zero the JR3 under a high-gain PD hold (theta_hat = 0, section X)
@@ -381,6 +388,10 @@ class VisualForceController:
         # fused image position and velocity (camera offset + encoder prediction), eqs. (7)-(9)
         J = m.jacobian(q)
         A = m.A
+        if des.constrained and not self._contact and c.seek_px > 0.0:
+            into = A @ -self._n  # the image direction into the surface (estimated camera)
+            des = Desired(des.x_sd + c.seek_px * into / np.linalg.norm(into), des.x_sd_dot,
+                          des.x_sd_ddot, des.lambda_d, des.lambda_d_dot, des.constrained)
         AJ = A @ J
         x_s = m.image(q) + self._offset
         x_s_dot = AJ @ qd
@@ -419,8 +430,11 @@ class VisualForceController:
         J_dot = m.jacobian_dot(q, qd)
         J_Rinv_dot = -J_inv @ J_dot @ J_Rinv
 
-        # constraint: Q, J_phi (normalised) and their derivatives (section VI)
-        constrained = des.constrained
+        # constraint: Q, J_phi (normalised) and their derivatives (section VI). The force
+        # terms act only once contact is detected (hysteresis): before that a constrained
+        # phase seeks the surface under the free-motion law (in free space the JR3 reads only
+        # the probe's inertia, which a force loop must not feed back).
+        constrained = des.constrained and self._contact
         if constrained and not self._constrained:  # t0 of the force manifold
             self._t0_F, self._dF, self._I_F, self._I_sgn_F, self._S_F0 = t, 0.0, 0.0, 0.0, 0.0
         self._constrained = constrained

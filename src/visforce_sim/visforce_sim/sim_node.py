@@ -125,7 +125,9 @@ class SimNode(Node):
         self._lock = threading.Lock()
         self._make_station()
 
-        reliable = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
+        # 1 s of history: a sample lost in transport (large images share the wire) is
+        # repaired by the reliable protocol before it falls out of the queue
+        reliable = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
         self.pub_clock = self.create_publisher(Clock, "/clock", reliable)
         self.pub_js = self.create_publisher(JointState, "joint_states", reliable)
         self.pub_wrench = self.create_publisher(WrenchStamped, "jr3/wrench", reliable)

@@ -1,0 +1,50 @@
+"""Integration: the whole graph in lockstep on a short (3 s) task, through visforce launch."""
+
+from __future__ import annotations
+
+import re
+import signal
+import sys
+
+import numpy as np
+import pytest
+
+from visforce_control.metrics import constrained_metrics
+from visforce_control.reports import load_run
+from visforce_tools.testing import wait_for
+
+
+@pytest.mark.integration
+@pytest.mark.timeout(240)
+def test_short_lockstep_task_tracks_force_and_image(ros, root, tmp_path) -> None:
+    bag = tmp_path / "bag"
+    launch = ros.start([
+        sys.executable, "-m", "visforce_tools.cli", "launch",
+        str(root / "config/launch/paper_demo.launch.yaml"),
+        f"bag:={bag}", "duration:=3.1", f"task:={root / 'config/tasks/short_constrained.yaml'}",
+    ])
+    out: list[str] = []
+
+    def finished() -> bool:
+        line = launch.stdout.readline()
+        if line:
+            out.append(line)
+        return bool(re.search(r"max_duration_s reached", line)) or launch.poll() is not None
+
+    assert wait_for(finished, 200.0, 0.0), "".join(out[-30:])
+    assert launch.poll() is None, "the graph died:\n" + "".join(out[-30:])
+    wait_for(lambda: False, 1.0)  # the last messages reach the recorder
+    assert ros.stop(launch, signal.SIGINT, timeout=15.0) == 0, "".join(out[-30:])
+    s = load_run(bag)
+    assert s["t"][-1] >= 3.0 and len(s["t"]) >= 2900, "every step recorded"
+    m = constrained_metrics(
+        s["t"], s["t_task"], s["constrained"], s["in_contact"], s["normal_force"],
+        s["lambda_d"], s["marker_px"], s["x_sd"], s["tau"], s["saturated"], free_end_s=1.5,
+    )
+    print({k: m[k] for k in ("force_rms_error_N", "force_final_error_N", "image_rms_error_px",
+                             "image_max_error_px", "contact_lost_steps")})
+    assert m["force_rms_error_N"] <= 0.5 and m["force_final_error_N"] <= 0.5, m
+    assert m["image_max_error_px"] <= 3.0, m
+    assert m["torque_saturated_fraction"] == 0.0
+    phases = set(np.unique(s["phase"]).tolist())
+    assert {0, 3} <= phases, f"INIT and CONSTRAINED expected, saw {phases}"
