@@ -17,8 +17,11 @@ bootstrap:
 
 build: bootstrap
 
+# The pure-Python cores in parallel; the node and integration tests one at a time, since
+# they time real DDS traffic between processes and two cores are easily oversubscribed.
 test: bootstrap
-	@$(ENV) python -m pytest -n $(JOBS) $(PYTEST_ARGS)
+	@$(ENV) python -m pytest -m unit -n $(JOBS) -q $(PYTEST_ARGS) \
+	  && python -m pytest -m "not unit" -q $(PYTEST_ARGS)
 
 test-unit: bootstrap
 	@$(ENV) python -m pytest -m unit $(PYTEST_ARGS)

@@ -40,8 +40,10 @@ class FakeStation:
         self.k = 0
 
     def ready(self) -> bool:
-        return all(p.get_subscription_count() > 0 for p in (self.js, self.w, self.traj)) and \
-            self.cmds.sub.get_publisher_count() > 0
+        return (
+            all(p.get_subscription_count() > 0 for p in (self.js, self.w, self.traj))
+            and self.cmds.sub.get_publisher_count() > 0
+        )
 
     def step(self, force_normal: float = 0.0, vision: bool = True, phase: int = 1) -> None:
         k = self.k
@@ -72,8 +74,14 @@ class FakeStation:
 
 
 def _start(ros, root, *params: str):
-    args = [str(root / CONTROLLER), "--ros-args", "-p", "vision_delay_s:=0.0",
-            "-p", "sync_timeout_s:=5.0"]
+    args = [
+        str(root / CONTROLLER),
+        "--ros-args",
+        "-p",
+        "vision_delay_s:=0.0",
+        "-p",
+        "sync_timeout_s:=5.0",
+    ]
     for p in params:
         args += ["-p", p]
     return ros.start(args)

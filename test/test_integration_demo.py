@@ -18,11 +18,18 @@ from visforce_tools.testing import wait_for
 @pytest.mark.timeout(240)
 def test_short_lockstep_task_tracks_force_and_image(ros, root, tmp_path) -> None:
     bag = tmp_path / "bag"
-    launch = ros.start([
-        sys.executable, "-m", "visforce_tools.cli", "launch",
-        str(root / "config/launch/paper_demo.launch.yaml"),
-        f"bag:={bag}", "duration:=3.1", f"task:={root / 'config/tasks/short_constrained.yaml'}",
-    ])
+    launch = ros.start(
+        [
+            sys.executable,
+            "-m",
+            "visforce_tools.cli",
+            "launch",
+            str(root / "config/launch/paper_demo.launch.yaml"),
+            f"bag:={bag}",
+            "duration:=3.1",
+            f"task:={root / 'config/tasks/short_constrained.yaml'}",
+        ]
+    )
     out: list[str] = []
 
     def finished() -> bool:
@@ -38,11 +45,30 @@ def test_short_lockstep_task_tracks_force_and_image(ros, root, tmp_path) -> None
     s = load_run(bag)
     assert s["t"][-1] >= 3.0 and len(s["t"]) >= 2900, "every step recorded"
     m = constrained_metrics(
-        s["t"], s["t_task"], s["constrained"], s["in_contact"], s["normal_force"],
-        s["lambda_d"], s["marker_px"], s["x_sd"], s["tau"], s["saturated"], free_end_s=1.5,
+        s["t"],
+        s["t_task"],
+        s["constrained"],
+        s["in_contact"],
+        s["normal_force"],
+        s["lambda_d"],
+        s["marker_px"],
+        s["x_sd"],
+        s["tau"],
+        s["saturated"],
+        free_end_s=1.5,
     )
-    print({k: m[k] for k in ("force_rms_error_N", "force_final_error_N", "image_rms_error_px",
-                             "image_max_error_px", "contact_lost_steps")})
+    print(
+        {
+            k: m[k]
+            for k in (
+                "force_rms_error_N",
+                "force_final_error_N",
+                "image_rms_error_px",
+                "image_max_error_px",
+                "contact_lost_steps",
+            )
+        }
+    )
     assert m["force_rms_error_N"] <= 0.5 and m["force_final_error_N"] <= 0.5, m
     assert m["image_max_error_px"] <= 3.0, m
     assert m["torque_saturated_fraction"] == 0.0

@@ -58,6 +58,8 @@ def test_tracker_matches_ground_truth_on_a_moving_arm(ros, root) -> None:
             "-p",
             "camera.enabled:=true",
             "-p",
+            "lockstep.wait_for_image_subscribers:=1",
+            "-p",
             "lockstep.command_timeout_s:=10.0",
         ]
     )

@@ -68,9 +68,9 @@ def test_paper_task_timings(paper) -> None:
     s0 = paper.sample(0.0)
     assert s0.x_sd == START and s0.x_sd_dot == (0.0, 0.0) and s0.lambda_d == 0.0
     s3 = paper.sample(3.0)
-    assert s3.x_sd == pytest.approx((230.0, 137.0), abs=1e-12)  # 1 px into the surface
+    assert s3.x_sd == pytest.approx((230.0, 136.0), abs=1e-12)  # on the surface line
     s5 = paper.sample(5.0)
-    assert s5.x_sd == pytest.approx((230.0, 137.0), abs=1e-12) and s5.lambda_d == 0.0
+    assert s5.x_sd == pytest.approx((230.0, 136.0), abs=1e-12) and s5.lambda_d == 0.0
     s8 = paper.sample(8.0)
     assert s8.x_sd == pytest.approx((299.0, 136.0), abs=1e-12)
     assert s8.lambda_d == pytest.approx(5.0, abs=1e-12)
@@ -121,7 +121,7 @@ def test_explicit_start_and_endpoints_exact() -> None:
     doc["task"]["start"] = [250.0, 90.0]
     traj = Task.from_dict(doc).bind((1.0, 2.0))  # an explicit start ignores the argument
     assert traj.start == (250.0, 90.0) and traj.sample(0.0).x_sd == (250.0, 90.0)
-    assert traj.sample(3.0).x_sd == (230.0, 137.0)
+    assert traj.sample(3.0).x_sd == (230.0, 136.0)
     assert traj.sample(-1.0).x_sd == (250.0, 90.0)
 
 

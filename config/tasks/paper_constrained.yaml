@@ -55,7 +55,8 @@ task:
   surface: {v_px: 136.0, tolerance_px: 0.5, overshoot_max_px: 3.0}
   start: current            # in the sim the tool tip starts near (230, 100) px
   segments:
-    # 1 px beyond the line, so the tip is surely in contact when the force phase begins
+    # onto the surface line: a target beyond it would press the wall under the free-motion
+    # law (its integral terms wind up); the controller seeks contact itself (seek_px)
     - {name: approach, type: free, duration_s: 3.0, to: [230.0, 136.0]}
     - {name: settle, type: approach, duration_s: 2.0, to: [230.0, 136.0]}
     - {name: push_out, type: constrained, duration_s: 3.0, to: [299.0, 136.0], force_N: [0.0, 5.0]}

@@ -118,18 +118,16 @@ def main(argv: list[str] | None = None) -> int:
         lines.append(row(name, m))
     if draw_metrics:
         arr = {k: np.array([d[k] for d in draw_metrics], float) for k in KEYS}
-        lines.append(
-            "| Theorem 2, %d draws: mean | %.3f | %.3f | %.2f | %.2f | %.4f | %.1f |"
-            % (len(draw_metrics), *(np.nanmean(arr[k]) for k in KEYS))
-        )
-        lines.append(
-            "| Theorem 2, %d draws: std | %.3f | %.3f | %.2f | %.2f | %.4f | %.1f |"
-            % (len(draw_metrics), *(np.nanstd(arr[k]) for k in KEYS))
-        )
-        lines.append(
-            "| Theorem 2, %d draws: worst | %.3f | %.3f | %.2f | %.2f | %.4f | %.0f |"
-            % (len(draw_metrics), *(np.nanmax(arr[k]) for k in KEYS))
-        )
+        for label, fn, last in (
+            ("mean", np.nanmean, ".1f"),
+            ("std", np.nanstd, ".1f"),
+            ("worst", np.nanmax, ".0f"),
+        ):
+            v = [fn(arr[k]) for k in KEYS]
+            lines.append(
+                f"| Theorem 2, {len(draw_metrics)} draws: {label} | {v[0]:.3f} | {v[1]:.3f} | "
+                f"{v[2]:.2f} | {v[3]:.2f} | {v[4]:.4f} | {v[5]:{last}} |"
+            )
     table = "\n".join(lines)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)

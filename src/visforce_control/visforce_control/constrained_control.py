@@ -47,9 +47,9 @@ Conventions (documented deviations from the paper's notation):
 Phases: INIT (zero the JR3 bias under a high-gain joint PD, theta_hat = 0), FREE (Q = I,
 J_phi = 0), CONTACT (contact detected with hysteresis in a free phase; the free law still
 acts), CONSTRAINED (a constrained phase of the designer *and* contact detected: force terms
-on; before contact the free law seeks the surface ``seek_px`` beyond the target), HOLD (vision stale or
-lost: the reference freezes and x_s comes from the encoders), STOP (normal force above the
-limit: latched damping stop). Nothing here imports rclpy.
+on; before contact the free law seeks the surface ``seek_px`` beyond the target), HOLD
+(vision stale or lost: the reference freezes and x_s comes from the encoders), STOP
+(normal force above the limit: latched damping stop). Nothing here imports rclpy.
 """
 
 from __future__ import annotations
@@ -126,7 +126,8 @@ class ControllerConfig:
         "K_d": (0.0, 500.0),
         "tau_limit": (0.01, 100.0),
         "dt": (1e-4, 0.01),
-        "velocity_cutoff_hz": (1.0, 400.0), "force_cutoff_hz": (0.0, 400.0),
+        "velocity_cutoff_hz": (1.0, 400.0),
+        "force_cutoff_hz": (0.0, 400.0),
         "init_time_s": (0.0, 10.0),
         "hold_kp": (0.0, 5000.0),
         "hold_kd": (0.0, 500.0),
@@ -135,7 +136,8 @@ class ControllerConfig:
         "contact_off_N": (0.0, 100.0),
         "contact_off_samples": (1, 10000),
         "force_limit_N": (0.1, 200.0),
-        "min_contact_force_N": (0.0, 50.0), "seek_px": (0.0, 20.0),
+        "min_contact_force_N": (0.0, 50.0),
+        "seek_px": (0.0, 20.0),
         "force_limit_samples": (1, 10000),
         "stop_damping": (0.0, 100.0),
         "vision_timeout_s": (0.001, 10.0),
@@ -390,8 +392,14 @@ class VisualForceController:
         A = m.A
         if des.constrained and not self._contact and c.seek_px > 0.0:
             into = A @ -self._n  # the image direction into the surface (estimated camera)
-            des = Desired(des.x_sd + c.seek_px * into / np.linalg.norm(into), des.x_sd_dot,
-                          des.x_sd_ddot, des.lambda_d, des.lambda_d_dot, des.constrained)
+            des = Desired(
+                des.x_sd + c.seek_px * into / np.linalg.norm(into),
+                des.x_sd_dot,
+                des.x_sd_ddot,
+                des.lambda_d,
+                des.lambda_d_dot,
+                des.constrained,
+            )
         AJ = A @ J
         x_s = m.image(q) + self._offset
         x_s_dot = AJ @ qd

@@ -60,7 +60,7 @@ def main(argv: list[str] | None = None) -> int:
         f"seed:={args.seed}",
     ]
     print(f"[demo] {args.clock} run of the paper's task (Theorem {args.theorem}) -> {run}")
-    log = open(run / "launch.log", "w")
+    log = open(run / "launch.log", "w")  # noqa: SIM115 - closed below, after the stream ends
     proc = subprocess.Popen(
         cmd,
         stdout=subprocess.PIPE,

@@ -25,10 +25,10 @@ Task clock. A task starts when its start point is known: for ``start: current`` 
 first TRACKING /tracker/features position; the first sample after the start has
 t_task = 0. Until then (and with no task) PHASE_IDLE samples are published at the idle point:
 where the last task's trajectory was, else the pending task's explicit start, else the last
-tracked position, else (0, 0). While /controller/hold is true (vision stale: the controller holds) the task time does
-not advance: x_sd and lambda_d stay where they stopped and their derivatives are published as
-zero; the trajectory resumes from there when the hold ends. After the last segment the end is
-held (same phase, zero velocity).
+tracked position, else (0, 0). While /controller/hold is true (vision stale: the controller
+holds) the task time does not advance: x_sd and lambda_d stay where they stopped and their
+derivatives are published as zero; the trajectory resumes from there when the hold ends.
+After the last segment the end is held (same phase, zero velocity).
 
 LoadTask. ``yaml`` is validated against the ``limits.*`` parameters. Rejected: ok=false with
 the message naming the field and value; the running task is untouched. Accepted with

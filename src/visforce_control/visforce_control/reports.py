@@ -14,6 +14,7 @@ and ``metrics.json`` (see :mod:`visforce_control.metrics`). Everything is aligne
 
 from __future__ import annotations
 
+import bisect
 import json
 from pathlib import Path
 
@@ -50,11 +51,16 @@ def load_run(bag: str | Path) -> dict[str, np.ndarray]:
     traj = rows["/trajectory/desired"]
     gt = [rows["/sim/ground_truth"][s] for s in stamps]
     cs = [rows["/controller/state"][s] for s in stamps]
-    tr, last = [], None
-    for s in stamps:  # the sample the controller used at that step
-        last = traj.get(s, last)
-        tr.append(last)
+    # the sample in use at each step: stamped with the step in lockstep; in realtime the
+    # designer runs on its own timer, so take the latest sample at or before the step
+    tstamps = sorted(traj)
+    tr = []
+    for s in stamps:
+        i = bisect.bisect_right(tstamps, s) - 1
+        tr.append(traj[tstamps[i]] if i >= 0 else None)
     ok = [i for i, x in enumerate(tr) if x is not None]
+    if not ok:
+        raise ValueError(f"{bag}: no control step has a trajectory sample to compare with")
     gt, cs, tr = [gt[i] for i in ok], [cs[i] for i in ok], [tr[i] for i in ok]
     return {
         "t": np.array([stamps[i] for i in ok]) * 1e-9,

@@ -80,8 +80,13 @@ PARAMS = [
         0,
         100,
     ),
-    P("lockstep.wait_for_image_subscribers", 0,
-      "and /camera/image_raw this many (tracker, recorder)", 0, 100),
+    P(
+        "lockstep.wait_for_image_subscribers",
+        0,
+        "and /camera/image_raw this many (tracker, recorder)",
+        0,
+        100,
+    ),
     P(
         "realtime.command_timeout_s",
         0.005,
