@@ -9,8 +9,7 @@ import sys
 import numpy as np
 import pytest
 
-from visforce_control.metrics import constrained_metrics
-from visforce_control.reports import load_run
+from visforce_control.reports import load_run, run_metrics
 from visforce_tools.testing import wait_for
 
 
@@ -44,19 +43,7 @@ def test_short_lockstep_task_tracks_force_and_image(ros, root, tmp_path) -> None
     assert ros.stop(launch, signal.SIGINT, timeout=15.0) == 0, "".join(out[-30:])
     s = load_run(bag)
     assert s["t"][-1] >= 3.0 and len(s["t"]) >= 2900, "every step recorded"
-    m = constrained_metrics(
-        s["t"],
-        s["t_task"],
-        s["constrained"],
-        s["in_contact"],
-        s["normal_force"],
-        s["lambda_d"],
-        s["marker_px"],
-        s["x_sd"],
-        s["tau"],
-        s["saturated"],
-        free_end_s=1.5,
-    )
+    m = run_metrics(s)  # free motion ends where the constrained phases begin (1.6 s)
     print(
         {
             k: m[k]
