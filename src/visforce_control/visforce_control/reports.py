@@ -84,6 +84,24 @@ def _free_end(series: dict) -> float:
     return float(series["t_task"][idx[0]]) if idx.size else float("inf")
 
 
+def run_metrics(s: dict[str, np.ndarray], wall_time_s: float | None = None) -> dict:
+    """metrics.json of a run from its :func:`load_run` series."""
+    return constrained_metrics(
+        s["t"],
+        s["t_task"],
+        s["constrained"],
+        s["in_contact"],
+        s["normal_force"],
+        s["lambda_d"],
+        s["marker_px"],
+        s["x_sd"],
+        s["tau"],
+        s["saturated"],
+        free_end_s=_free_end(s),
+        wall_time_s=wall_time_s,
+    )
+
+
 def constrained_task(
     bag: str | Path, out_dir: str | Path, wall_time_s: float | None = None, **extra: object
 ) -> dict:
@@ -99,20 +117,7 @@ def constrained_task(
     out.mkdir(parents=True, exist_ok=True)
     s = load_run(bag)
     t = s["t"]
-    metrics = constrained_metrics(
-        t,
-        s["t_task"],
-        s["constrained"],
-        s["in_contact"],
-        s["normal_force"],
-        s["lambda_d"],
-        s["marker_px"],
-        s["x_sd"],
-        s["tau"],
-        s["saturated"],
-        free_end_s=_free_end(s),
-        wall_time_s=wall_time_s,
-    )
+    metrics = run_metrics(s, wall_time_s=wall_time_s)
     metrics.update({k: v for k, v in extra.items() if v is not None})
 
     def fig(
