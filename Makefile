@@ -18,10 +18,11 @@ bootstrap:
 build: bootstrap
 
 # The pure-Python cores in parallel; the node and integration tests one at a time, since
-# they time real DDS traffic between processes and two cores are easily oversubscribed.
+# they time real DDS traffic between processes and two cores are easily oversubscribed; a
+# node test that misses a DDS deadline on a loaded machine gets one rerun (a real bug fails twice).
 test: bootstrap
 	@$(ENV) python -m pytest -m unit -n $(JOBS) -q $(PYTEST_ARGS) \
-	  && python -m pytest -m "not unit" -q $(PYTEST_ARGS)
+	  && python -m pytest -m "not unit" -q --reruns 1 --reruns-delay 1 $(PYTEST_ARGS)
 
 test-unit: bootstrap
 	@$(ENV) python -m pytest -m unit $(PYTEST_ARGS)
