@@ -151,7 +151,6 @@ def _toy_lyapunov_run(regressor, steps=1500):
     dt = 1e-3
     for k in range(steps):
         t = k * dt
-        c.vision(t - dt, c.model.image(q)) if k else None
         c._q_hist[k % 1024], c._k_hist[k % 1024] = q, k
         c.vision(t, c.model.image(q))
         goal = x0 + np.array([10.0 * (1 - math.cos(t)), 8.0 * math.sin(0.5 * t)])
@@ -163,8 +162,7 @@ def _toy_lyapunov_run(regressor, steps=1500):
             0.0,
             False,
         )
-        c._qd = v.copy()  # perfect velocity for the toy plant
-        c._vel = lambda raw, out, v=v: v.copy()
+        c._vel = lambda raw, out, v=v: v.copy()  # perfect velocity for the toy plant
         out = c.step(t, q, np.zeros(3), des)
         S = out.s_q_hat
         H = pin.crba(model, data, q)

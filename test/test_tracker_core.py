@@ -47,7 +47,7 @@ def test_subpixel_centroid_within_0p05px(u: float, v: float) -> None:
     assert abs(det.u - u) < 0.05 and abs(det.v - v) < 0.05, (det.u - u, det.v - v)
 
 
-def test_sweep_of_subpixel_offsets_bgr_and_mono() -> None:
+def test_sweep_of_subpixel_offsets_rgb_and_bgr() -> None:
     rng = np.random.default_rng(3)
     errs = []
     for _ in range(20):

@@ -130,6 +130,7 @@ class ControllerNode(Node):
         self.pub_hold.publish(Bool(data=False))
         self.create_service(Trigger, "controller/reset", self._on_reset)
         self._cmd = JointEffortCommand(name=list(self.p["joint_names"]))
+        self._state = VisualForceControllerState()
         self._reset_buffers()
         self.lateness: list[float] = []
         if self.lockstep:
@@ -299,7 +300,7 @@ class ControllerNode(Node):
         cmd.header.stamp = js.header.stamp
         cmd.effort = out.tau.tolist()
         self.pub_cmd.publish(cmd)
-        m = VisualForceControllerState()
+        m = self._state  # reused: the 1 kHz path builds no message
         m.header.stamp = js.header.stamp
         m.phase, m.theorem = out.phase, int(self.p["theorem"])
         m.x_s, m.x_s_dot, m.delta_x_s, m.delta_x_s_dot = (

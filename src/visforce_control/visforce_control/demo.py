@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import argparse
 import datetime as dt
+import json
 import os
 import re
 import signal
@@ -120,7 +121,7 @@ def main(argv: list[str] | None = None) -> int:
     metrics = constrained_task(bag, run, wall_time_s=sim_wall, **extra)
     if rtf is not None:
         metrics["real_time_factor"] = rtf
-        (run / "metrics.json").write_text(__import__("json").dumps(metrics, indent=2) + "\n")
+        (run / "metrics.json").write_text(json.dumps(metrics, indent=2) + "\n")
     latest = run.parent / "latest"
     if latest.is_symlink() or latest.exists():
         latest.unlink()

@@ -28,7 +28,6 @@ needed (deterministic); in realtime as soon as it is rendered and the latency ha
 
 from __future__ import annotations
 
-import threading
 import time
 from typing import Any
 
@@ -127,7 +126,6 @@ class SimNode(Node):
         super().__init__("sim")
         self.p = declare(self, PARAMS, self._on_param_change)
         self.lockstep = self.p["clock_mode"] == "lockstep"
-        self._lock = threading.Lock()
         self._make_station()
 
         # 1 s of history: a sample lost in transport (large images share the wire) is
@@ -211,7 +209,10 @@ class SimNode(Node):
 
     # ---- stepping -------------------------------------------------------------------------
     def _step(self, tau: np.ndarray) -> None:
-        """Advance one step with ``tau`` and publish the new state (caller holds the lock)."""
+        """Advance one step with ``tau`` and publish the new state.
+
+        Every callback and the realtime loop run on the one executor thread: no lock needed.
+        """
         if self._stopped:
             return
         if self._renderer is not None and self._is_capture_step(self._k):
@@ -318,30 +319,29 @@ class SimNode(Node):
 
     # ---- commands and watchdog ---------------------------------------------------------
     def _on_command(self, msg: JointEffortCommand) -> None:
-        with self._lock:
-            if not self.lockstep:
-                if not self.watchdog.command(msg.name, msg.effort, time.monotonic()):
-                    self._log_rejected()
-                return
-            if (msg.header.stamp.sec, msg.header.stamp.nanosec) != self._state_stamp:
-                # Answers an older state: stale, ignored -- unless the sim is stepping alone
-                # (degraded) and the answer is recent: then the controller is back, resync.
-                age_ns = self._k * NS_PER_STEP - (
-                    msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
-                )
-                if not (self._degraded and 0 < age_ns <= RESYNC_WINDOW_NS):
-                    return
-            if self._answered or self._stopped:
-                return
-            self._answered = True
-            ok, tau = self.watchdog.check(msg.name, msg.effort, self._true_qdot())
-            if not ok:
+        if not self.lockstep:
+            if not self.watchdog.command(msg.name, msg.effort, time.monotonic()):
                 self._log_rejected()
-            if self._degraded:
-                self._degraded = False
-                self.get_logger().info("a controller answers again: lockstep resumed")
-            self._started = True
-            self._step(tau)
+            return
+        if (msg.header.stamp.sec, msg.header.stamp.nanosec) != self._state_stamp:
+            # Answers an older state: stale, ignored -- unless the sim is stepping alone
+            # (degraded) and the answer is recent: then the controller is back, resync.
+            age_ns = self._k * NS_PER_STEP - (
+                msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+            )
+            if not (self._degraded and 0 < age_ns <= RESYNC_WINDOW_NS):
+                return
+        if self._answered or self._stopped:
+            return
+        self._answered = True
+        ok, tau = self.watchdog.check(msg.name, msg.effort, self._true_qdot())
+        if not ok:
+            self._log_rejected()
+        if self._degraded:
+            self._degraded = False
+            self.get_logger().info("a controller answers again: lockstep resumed")
+        self._started = True
+        self._step(tau)
 
     def _log_rejected(self) -> None:
         self.get_logger().warn(
@@ -390,34 +390,33 @@ class SimNode(Node):
 
     def _lockstep_watch(self) -> None:
         """Timer: when the controller misses a state, step in the safe state on wall time."""
-        with self._lock:
-            if self._stopped:
+        if self._stopped:
+            return
+        waited = time.monotonic() - self._state_wall
+        if not self._started:
+            if not self._lockstep_start():
                 return
-            waited = time.monotonic() - self._state_wall
-            if not self._started:
-                if not self._lockstep_start():
-                    return
-                limit = 0.0  # nobody answered before the start timeout: step alone
-            elif self._degraded:
-                limit = DT
-            else:
-                limit = self.p["lockstep.command_timeout_s"]
-            if waited < limit:
-                return
-            if not self._degraded:
-                self.watchdog.timeout(
-                    f"timeout: no /joint_effort_cmd for t = {self.station.time:.3f} s "
-                    f"within {limit:.3f} s"
-                )
-                self.get_logger().warn(
-                    f"{self.watchdog.reason}: safe torque, stepping on the wall clock until "
-                    "a controller answers"
-                )
-            self._degraded, self._started = True, True
-            # one step per tick (2 ms): half real time, leaving a controller that comes back
-            # ~100 ms of wall time to answer one of the last 50 states and resume lockstep
-            self.watchdog.state = Watchdog.TIMEOUT
-            self._step(self._safe_tau())
+            limit = 0.0  # nobody answered before the start timeout: step alone
+        elif self._degraded:
+            limit = DT
+        else:
+            limit = self.p["lockstep.command_timeout_s"]
+        if waited < limit:
+            return
+        if not self._degraded:
+            self.watchdog.timeout(
+                f"timeout: no /joint_effort_cmd for t = {self.station.time:.3f} s "
+                f"within {limit:.3f} s"
+            )
+            self.get_logger().warn(
+                f"{self.watchdog.reason}: safe torque, stepping on the wall clock until "
+                "a controller answers"
+            )
+        self._degraded, self._started = True, True
+        # one step per tick (2 ms): half real time, leaving a controller that comes back
+        # ~100 ms of wall time to answer one of the last 50 states and resume lockstep
+        self.watchdog.state = Watchdog.TIMEOUT
+        self._step(self._safe_tau())
 
     def spin(self, executor) -> None:
         """Spin: lockstep is event-driven; realtime runs the 1 kHz deadline loop here, in the
@@ -447,12 +446,11 @@ class SimNode(Node):
                 del self.lateness[:100_000]
 
     def _on_reset(self, _req: Trigger.Request, resp: Trigger.Response) -> Trigger.Response:
-        with self._lock:
-            self._make_station()
-            self._t_created, self._graph_ready_at = time.monotonic(), None
-            self._first_published = not self.lockstep
-            if not self.lockstep:
-                self._publish_state()
+        self._make_station()
+        self._t_created, self._graph_ready_at = time.monotonic(), None
+        self._first_published = not self.lockstep
+        if not self.lockstep:
+            self._publish_state()
         resp.success, resp.message = True, "station reset to its initial state"
         return resp
 

@@ -26,16 +26,7 @@ import sys
 from typing import Any
 
 from visforce_tools import bagio
-
-
-def _positive_float(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not a number: '{text}'") from None
-    if not value > 0 or math.isinf(value):
-        raise argparse.ArgumentTypeError(f"must be a positive number, got {text}")
-    return value
+from visforce_tools.topic import positive_float
 
 
 def _non_negative_float(text: str) -> float:
@@ -151,13 +142,13 @@ def build_parser() -> argparse.ArgumentParser:
         default="none",
         help="MCAP chunk compression (default none)",
     )
-    p.add_argument("--max-duration", type=_positive_float, help="stop after this many seconds")
+    p.add_argument("--max-duration", type=positive_float, help="stop after this many seconds")
     p.add_argument(
         "--max-bag-size", type=_size, help="split into a new .mcap file at this size [bytes]"
     )
     p.add_argument(
         "--flush-interval",
-        type=_positive_float,
+        type=positive_float,
         default=0.25,
         help="close the chunk and flush the file this often [s] (default 0.25, max 0.5)",
     )
@@ -166,7 +157,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("play", help="republish a bag with its recorded timing")
     p.add_argument("bag")
-    p.add_argument("-r", "--rate", type=_positive_float, default=1.0, help="speed factor")
+    p.add_argument("-r", "--rate", type=positive_float, default=1.0, help="speed factor")
     p.add_argument("--start-offset", type=_non_negative_float, default=0.0, help="skip [s]")
     p.add_argument("--topics", nargs="+", help="play only these topics")
     p.add_argument("--regex", type=_regex, help="play only topics matching this regex")
@@ -174,7 +165,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("-l", "--loop", action="store_true", help="play again and again")
     p.add_argument(
         "--clock",
-        type=_positive_float,
+        type=positive_float,
         nargs="?",
         const=40.0,
         help="publish /clock from the bag time at HZ (default 40 Hz)",

@@ -526,7 +526,8 @@ def cmd_pub(args: argparse.Namespace) -> int:
 # --------------------------------------------------------------------------------------------
 
 
-def _positive_float(text: str) -> float:
+def positive_float(text: str) -> float:
+    """argparse type: a finite number > 0 (shared by the topic and bag commands)."""
     try:
         value = float(text)
     except ValueError:
@@ -578,7 +579,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("-a", "--include-hidden-topics", action="store_true")
     p.add_argument(
         "--spin-time",
-        type=_positive_float,
+        type=positive_float,
         default=3.0,
         help="longest discovery wait [s] (default 3; it ends earlier once the graph is stable)",
     )
@@ -587,10 +588,10 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("info", help="type, publishers and subscribers of a topic")
     p.add_argument("topic")
     p.add_argument("-v", "--verbose", action="store_true", help="node names and QoS")
-    p.add_argument("--timeout", type=_positive_float, default=DEFAULT_TYPE_WAIT_S)
+    p.add_argument("--timeout", type=positive_float, default=DEFAULT_TYPE_WAIT_S)
     p.add_argument(
         "--spin-time",
-        type=_positive_float,
+        type=positive_float,
         default=3.0,
         help="longest wait for the endpoints to be discovered [s] (default 3)",
     )
@@ -598,7 +599,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("type", help="print the type of a topic")
     p.add_argument("topic")
-    p.add_argument("--timeout", type=_positive_float, default=DEFAULT_TYPE_WAIT_S)
+    p.add_argument("--timeout", type=positive_float, default=DEFAULT_TYPE_WAIT_S)
     p.set_defaults(func=cmd_type)
 
     p = sub.add_parser("echo", help="print the messages of a topic as YAML (or CSV)")
@@ -623,7 +624,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument(
         "--timeout",
-        type=_positive_float,
+        type=positive_float,
         help="exit 1 if no message arrived within this many seconds (also the wait for the "
         f"topic to appear, default {DEFAULT_TYPE_WAIT_S:g} s)",
     )
@@ -636,8 +637,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "-w", "--window", type=_count(2), default=10000, help="messages in the statistics"
     )
-    p.add_argument("--duration", type=_positive_float, help="stop after this many seconds")
-    p.add_argument("--timeout", type=_positive_float, help="wait for the topic to appear [s]")
+    p.add_argument("--duration", type=positive_float, help="stop after this many seconds")
+    p.add_argument("--timeout", type=positive_float, help="wait for the topic to appear [s]")
     _add_qos_args(p, depth=100)
     p.set_defaults(func=cmd_hz)
 
@@ -650,14 +651,14 @@ def build_parser() -> argparse.ArgumentParser:
     group = p.add_mutually_exclusive_group()
     group.add_argument("--once", action="store_true", help="publish one message and exit")
     group.add_argument("-t", "--times", type=_count(1), help="publish this many then exit")
-    p.add_argument("-r", "--rate", type=_positive_float, default=1.0, help="[Hz] (default 1)")
+    p.add_argument("-r", "--rate", type=positive_float, default=1.0, help="[Hz] (default 1)")
     p.add_argument(
         "-w",
         "--wait-matching-subscriptions",
         type=_count(0),
         help="wait for this many subscribers first (default 1 with --once/--times, else 0)",
     )
-    p.add_argument("--timeout", type=_positive_float, help="longest wait for subscribers [s]")
+    p.add_argument("--timeout", type=positive_float, help="longest wait for subscribers [s]")
     p.add_argument(
         "--keep-alive", type=float, default=0.1, help="stay up after the last message [s]"
     )
