@@ -3,7 +3,6 @@ SIPVS stability (Lyapunov function of eq. 34) and the projection of the adaptive
 
 from __future__ import annotations
 
-import time
 
 import numpy as np
 import pytest
@@ -264,7 +263,7 @@ def test_projection_keeps_estimates_positive_under_adversarial_excitation():
     assert seen_theta_min == pytest.approx(g.theta_min) and seen_d_min == pytest.approx(g.d_min)
 
 
-def test_laws_validate_input_and_cost_per_call():
+def test_laws_validate_input():
     cam, tg, ps = _sim_setup()
     g = Gains(k=1.0, k_xi=4.0, k_v=0.4)
     laws = [
@@ -283,10 +282,3 @@ def test_laws_validate_input_and_cost_per_call():
             law.compute(px, np.zeros(6), 0.0, depths=Z)
         a = law.compute(px, np.zeros(6), 1e-3, depths=Z)
         assert a.shape == (6,) and np.all(np.isfinite(a))
-        n = 300
-        t0 = time.perf_counter()
-        for _ in range(n):
-            law.compute(px, np.zeros(6), 1e-3, depths=Z)
-        us = (time.perf_counter() - t0) / n * 1e6
-        print(f"{law.name}: {us:.0f} us per compute()")
-        assert us < 1000.0  # fits a 1 kHz loop

@@ -73,8 +73,12 @@ def test_tracker_matches_ground_truth_on_a_moving_arm(ros, root) -> None:
     assert n_frames >= 44
     missing = [s for s in frame_stamps if s not in answered]
     assert not missing, f"{len(missing)} frames never answered, e.g. {missing[:3]}"
+    # state 0 can be published before this test's ground-truth subscription matched (the
+    # sim waits only for /joint_states and image subscribers); every later step must be there
+    no_truth = [s for s in frame_stamps if s not in gt]
+    assert no_truth in ([], frame_stamps[:1]), f"no ground truth for frames {no_truth[:3]}"
     errs = []
-    for s in frame_stamps:
+    for s in (s for s in frame_stamps if s in gt):
         f = answered[s]
         assert f.status == ImageFeatures.TRACKING, f.reason
         true_uv = np.asarray(gt[s].marker_pixel)

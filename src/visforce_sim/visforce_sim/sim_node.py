@@ -44,7 +44,7 @@ from visforce_msgs.msg import ConstrainedGroundTruth, JointEffortCommand
 from visforce_sim.render_process import SLOTS, ProcessRenderer, RenderJob
 from visforce_sim.station import Station, StationConfig
 from visforce_sim.watchdog import Watchdog, WatchdogConfig
-from visforce_tools.node_main import executor_alive, run_node
+from visforce_tools.node_main import executor_alive, run_node, spin
 from visforce_tools.params import P, declare
 
 NS_PER_STEP = 1_000_000  # 1 ms physics / control period
@@ -422,7 +422,7 @@ class SimNode(Node):
         """Spin: lockstep is event-driven; realtime runs the 1 kHz deadline loop here, in the
         one thread that also serves the callbacks (commands) until each absolute deadline."""
         if self.lockstep:
-            executor.spin()
+            spin(executor)
             return
         next_t = time.monotonic()
         while executor_alive(executor) and not self._stopped:

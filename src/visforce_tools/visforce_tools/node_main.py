@@ -2,18 +2,43 @@
 
 from __future__ import annotations
 
+import os
 import sys
 import traceback
 from collections.abc import Callable
 
 import rclpy
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 
 
-def executor_alive(executor: SingleThreadedExecutor) -> bool:
+def make_executor() -> Executor:
+    """The executor every visforce node spins: rclpy's C++ ``EventsExecutor``.
+
+    It dispatches a message in about 100 us of CPU where ``SingleThreadedExecutor`` spends
+    about 320 us (a JointState stream between two processes on this 2-core machine), which
+    decides how fast a lockstep graph of 1 kHz nodes runs. Its callbacks get no message info
+    (a two-argument callback is called with the message only).
+    ``VISFORCE_EXECUTOR=single`` selects the pure-Python executor instead.
+    """
+    if os.environ.get("VISFORCE_EXECUTOR", "events") == "single":
+        return SingleThreadedExecutor()
+    from rclpy.experimental import EventsExecutor
+
+    return EventsExecutor()
+
+
+def executor_alive(executor: Executor) -> bool:
     """False once SIGINT/SIGTERM (rclpy's handlers) or rclpy.shutdown stopped the executor."""
     return executor.context.ok() and not getattr(executor, "_is_shutdown", False)
+
+
+def spin(executor: Executor) -> None:
+    """Spin until SIGINT/SIGTERM or shutdown. A loop of ``spin_once``: the EventsExecutor's
+    own ``spin()`` (rclpy 7.1.6) holds the GIL while it waits, so it never returns on a
+    signal and burns a core."""
+    while executor_alive(executor):
+        executor.spin_once(timeout_sec=0.2)
 
 
 def run_node(factory: Callable[[], Node], args: list[str] | None = None) -> int:
@@ -32,13 +57,13 @@ def run_node(factory: Callable[[], Node], args: list[str] | None = None) -> int:
     code = 0
     try:
         node = factory()
-        executor = SingleThreadedExecutor()
+        executor = make_executor()
         executor.add_node(node)
-        spin = getattr(node, "spin", None)  # a node may run its own loop (deadline-driven)
-        if callable(spin):
-            spin(executor)
+        own_loop = getattr(node, "spin", None)  # a node may run its own loop (deadline-driven)
+        if callable(own_loop):
+            own_loop(executor)
         else:
-            executor.spin()
+            spin(executor)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except Exception as exc:  # a node that dies says why, and exits non-zero

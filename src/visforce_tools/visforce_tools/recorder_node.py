@@ -187,25 +187,22 @@ class Recorder(Node):
         clock = self._clock if self._sim_time else None
         holder: list[Any] = []
 
-        def on_message(data: bytes, info: dict[str, Any]) -> None:
-            # log time = receive time: DDS's reception stamp (system clock), or the ROS clock
-            # (/clock) with use_sim_time; publish time = the publisher's source stamp
+        def on_message(data: bytes, info: dict[str, Any] | None = None) -> None:
+            # log time = receive time: DDS's reception stamp where the executor hands over the
+            # message info (SingleThreadedExecutor), else the time of the take (the
+            # EventsExecutor, one callback per message), or the ROS clock (/clock) with
+            # use_sim_time; publish time = the publisher's source stamp where known
+            info = info or {}
+            received = info.get("received_timestamp") or time.time_ns()
+            log_ns = clock.now().nanoseconds if clock is not None else received
+            write(topic_id, log_ns, data, info.get("source_timestamp") or log_ns)
+
+        def drain() -> None:  # at exit, the executor no longer spinning: take what is left
             while True:
-                received = info.get("received_timestamp") or time.time_ns()
-                log_ns = clock.now().nanoseconds if clock is not None else received
-                write(topic_id, log_ns, data, info.get("source_timestamp") or log_ns)
-                # drain what else is queued: one executor wake-up per burst, not per message
-                handle = holder[0].handle
-                with handle:
-                    taken = handle.take_message(cls, True)
+                with holder[0].handle:
+                    taken = holder[0].handle.take_message(cls, True)
                 if taken is None:
                     return
-                data, info = taken
-
-        def drain() -> None:
-            with holder[0].handle:
-                taken = holder[0].handle.take_message(cls, True)
-            if taken is not None:
                 on_message(*taken)
 
         sub = self.create_subscription(cls, topic, on_message, qos, raw=True)
