@@ -3,7 +3,6 @@ SIPVS stability (Lyapunov function of eq. 34) and the projection of the adaptive
 
 from __future__ import annotations
 
-
 import numpy as np
 import pytest
 
