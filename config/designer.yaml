@@ -8,7 +8,9 @@ designer:
     #                                 # share/visforce_tools/config/tasks/paper_constrained.yaml
     task_file: ""          # read-only after start; a bad file is logged, the node stays IDLE
     autostart: true        # start the task as soon as its start point is known
-    rate_hz: 1000.0        # [Hz] wall-clock sample rate (not used with use_sim_time) [1, 10000]
+    rate_hz: 250.0         # [Hz] wall-clock sample rate (not used with use_sim_time) [1, 10000];
+                           # the realtime controller carries the latest sample to each 1 kHz
+                           # state (second-order hold): 250 Hz leaves 2 cores CPU for the loop
     frame_id: camera_optical  # header.frame_id of the samples
     # Limits every task is validated against (tunable live; apply to the next load):
     limits.l1: 0.4              # [m] nominal link 1 length [0.01, 10]

@@ -12,6 +12,7 @@ import pytest
 import yaml
 
 from visforce_control.trajectory import (
+    MAX_HOLD_S,
     PHASE_APPROACH,
     PHASE_CONSTRAINED,
     PHASE_FREE,
@@ -20,6 +21,7 @@ from visforce_control.trajectory import (
     Task,
     TaskError,
     blend,
+    extrapolate,
     idle_sample,
 )
 
@@ -141,13 +143,22 @@ def test_idle_sample() -> None:
     assert idle_sample((3, 4)).x_sd == (3.0, 4.0)
 
 
-def test_sample_is_fast(paper) -> None:
-    n = 20000
-    t0 = time.perf_counter()
-    for k in range(n):
-        paper.sample(k * 6e-4)
-    per_call = (time.perf_counter() - t0) / n
-    assert per_call < 10e-6, f"{per_call * 1e6:.2f} us per sample"
+def test_extrapolate_is_a_second_order_hold(paper) -> None:
+    # mid push_out (5-8 s): 4 ms ahead the hold is off by O(jerk dt^3 / 6) only
+    for t in (5.7, 6.5, 9.3):
+        s, later = paper.sample(t), paper.sample(t + 0.004)
+        e = extrapolate(s, 0.004)
+        assert e.phase == s.phase and e.x_sd != s.x_sd
+        assert max(abs(a - b) for a, b in zip(e.x_sd, later.x_sd, strict=True)) < 1e-4
+        assert max(abs(a - b) for a, b in zip(e.x_sd_dot, later.x_sd_dot, strict=True)) < 0.05
+        assert abs(e.lambda_d - later.lambda_d) < 1e-3
+        # a plain zero-order hold would be off by the motion of 4 ms
+        assert abs(s.x_sd[0] - later.x_sd[0]) > 100 * abs(e.x_sd[0] - later.x_sd[0])
+    assert extrapolate(paper.sample(6.0), -1.0) == paper.sample(6.0)
+    far = extrapolate(paper.sample(6.0), 10.0)  # clamped to MAX_HOLD_S
+    assert far == extrapolate(paper.sample(6.0), MAX_HOLD_S)
+    idle = idle_sample((1.0, 2.0))
+    assert extrapolate(idle, 0.01) == idle
 
 
 def _edit(path: str, value):

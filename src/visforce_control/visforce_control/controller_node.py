@@ -19,9 +19,11 @@ Clocks (``clock_mode``):
             ``vision_delay_s`` has its features: a frame is used exactly ``vision_delay_s``
             after capture, so runs are deterministic. A missing input is waited for at most
             ``sync_timeout_s`` of wall time, then the step goes ahead without it (logged).
-  realtime  answers every state as it arrives, with the latest wrench, trajectory sample and
-            features (a frame is fused at its capture time from the encoder history, so its
-            latency is compensated), and reports the lateness of each answer.
+  realtime  answers every state as it arrives, with the latest wrench, the latest trajectory
+            sample carried to the state's time by a second-order hold (so the designer may
+            publish slower than 1 kHz), and the latest features (a frame is fused at its
+            capture time from the encoder history, so its latency is compensated); it reports
+            the lateness of each answer.
 All gains are parameters with ranges, live-tunable (``visforce param set /controller K_d
 "[25.0, 2.0]"``); structural ones (theorem, estimate error) restart the controller core.
 """
@@ -45,6 +47,7 @@ from visforce_control.constrained_control import (
     Desired,
     VisualForceController,
 )
+from visforce_control.trajectory import Sample, extrapolate
 from visforce_msgs.msg import (
     ImageFeatures,
     JointEffortCommand,
@@ -86,6 +89,7 @@ PARAMS = [
     P("clock_mode", "lockstep", "lockstep or realtime", choices=("lockstep", "realtime")),
     P("vision_delay_s", 0.030, "lockstep: a frame is used this long after capture [s]", 0.0, 1.0),
     P("sync_timeout_s", 2.0, "lockstep: wall wait for a missing input [s]", 0.01, 60.0),
+
     P("joint_names", ["joint1", "joint2"], "joint names, in command order", length=2),
     *_gain_params(),
 ]
@@ -284,17 +288,27 @@ class ControllerNode(Node):
     # ---- the control step ------------------------------------------------------------
     def _compute(self, js: JointState, force: np.ndarray, traj: VisualForceTrajectory | None):
         t0 = time.perf_counter()
+        t = _ns(js.header.stamp) / NS
         des = None
         if traj is not None and traj.phase != VisualForceTrajectory.PHASE_IDLE:
-            des = Desired(
-                np.asarray(traj.x_sd, float),
-                np.asarray(traj.x_sd_dot, float),
-                np.asarray(traj.x_sd_ddot, float),
+            s = Sample(
+                traj.phase,
+                tuple(traj.x_sd),
+                tuple(traj.x_sd_dot),
+                tuple(traj.x_sd_ddot),
                 float(traj.lambda_d),
                 float(traj.lambda_d_dot),
-                traj.phase == VisualForceTrajectory.PHASE_CONSTRAINED,
             )
-        t = _ns(js.header.stamp) / NS
+            if not self.lockstep:  # the latest sample, carried to this state's time
+                s = extrapolate(s, t - _ns(traj.header.stamp) / NS)
+            des = Desired(
+                np.array(s.x_sd),
+                np.array(s.x_sd_dot),
+                np.array(s.x_sd_ddot),
+                s.lambda_d,
+                s.lambda_d_dot,
+                s.phase == VisualForceTrajectory.PHASE_CONSTRAINED,
+            )
         out = self.ctrl.step(t, np.asarray(js.position, float), force, des)
         cmd = self._cmd
         cmd.header.stamp = js.header.stamp

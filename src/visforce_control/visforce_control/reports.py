@@ -21,6 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from visforce_control.metrics import constrained_metrics
+from visforce_control.trajectory import Sample, extrapolate
 
 TOPICS = ("/sim/ground_truth", "/trajectory/desired", "/controller/state")
 
@@ -62,12 +63,22 @@ def load_run(bag: str | Path) -> dict[str, np.ndarray]:
     if not ok:
         raise ValueError(f"{bag}: no control step has a trajectory sample to compare with")
     gt, cs, tr = [gt[i] for i in ok], [cs[i] for i in ok], [tr[i] for i in ok]
+    # the reference the controller used: the sample carried to the step (second-order hold,
+    # as the realtime controller does; in lockstep every step has its own sample, dt = 0)
+    ref = [
+        extrapolate(
+            Sample(x.phase, tuple(x.x_sd), tuple(x.x_sd_dot), tuple(x.x_sd_ddot), x.lambda_d,
+                   x.lambda_d_dot),
+            (stamps[i] - (x.header.stamp.sec * 10**9 + x.header.stamp.nanosec)) * 1e-9,
+        )
+        for i, x in zip(ok, tr, strict=True)
+    ]  # fmt: skip
     return {
         "t": np.array([stamps[i] for i in ok]) * 1e-9,
         "t_task": np.array([x.t_task for x in tr]),
         "constrained": np.array([x.phase == 3 for x in tr]),
-        "lambda_d": np.array([x.lambda_d for x in tr]),
-        "x_sd": np.array([x.x_sd for x in tr]),
+        "lambda_d": np.array([r.lambda_d for r in ref]),
+        "x_sd": np.array([r.x_sd for r in ref]),
         "in_contact": np.array([g.in_contact for g in gt]),
         "normal_force": np.array([g.normal_force for g in gt]),
         "marker_px": np.array([g.marker_pixel for g in gt]),

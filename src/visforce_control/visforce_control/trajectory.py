@@ -186,6 +186,25 @@ def idle_sample(point: Sequence[float] | None = None) -> Sample:
     return Sample(PHASE_IDLE, (u, v), (0.0, 0.0), (0.0, 0.0), 0.0, 0.0, -1)
 
 
+MAX_HOLD_S = 0.05  # extrapolate() never reaches further than this past a sample
+
+
+def extrapolate(sample: Sample, dt: float) -> Sample:
+    """The sample ``dt`` seconds later by a second-order hold (x_sd, x_sd_dot from x_sd_ddot;
+    lambda_d from lambda_d_dot), for a consumer sampling faster than the designer publishes.
+    ``dt`` is clamped to [0, MAX_HOLD_S]; an idle sample is returned as it is."""
+    if sample.phase == PHASE_IDLE or dt <= 0.0:
+        return sample
+    dt = min(dt, MAX_HOLD_S)
+    (u, v), (du, dv), (ddu, ddv) = sample.x_sd, sample.x_sd_dot, sample.x_sd_ddot
+    h = 0.5 * dt * dt
+    return sample._replace(
+        x_sd=(u + du * dt + ddu * h, v + dv * dt + ddv * h),
+        x_sd_dot=(du + ddu * dt, dv + ddv * dt),
+        lambda_d=max(0.0, sample.lambda_d + sample.lambda_d_dot * dt),
+    )
+
+
 def blend(tau: float) -> tuple[float, float, float]:
     """Quintic minimum-jerk blend: (s, ds/dtau, d²s/dtau²) at tau in [0, 1] (clamped)."""
     if tau <= 0.0:
