@@ -230,3 +230,50 @@ def test_estimated_model_is_off_by_the_configured_fraction() -> None:
     assert e.l1 == pytest.approx(1.1 * n.l1) and e.l2 == pytest.approx(0.9 * n.l2)
     assert e.theta == pytest.approx(0.9 * n.theta)
     assert abs(n.alpha_h) == pytest.approx(478.374, abs=1e-3)
+
+
+def test_contact_floor_grows_with_the_sliding_speed(regressor) -> None:
+    """A constrained phase tracks max(lambda_d, min_contact_force_N + k |x_sd_dot|)."""
+    c = _ctrl(regressor, min_contact_force_N=0.5, contact_force_per_px_s=0.05)
+    t = _run_to_free(c)
+    x = c.model.image(Q0)
+    c12 = Q0[0] + Q0[1]
+    R = np.array([[math.cos(c12), -math.sin(c12)], [math.sin(c12), math.cos(c12)]])
+    f_sensor = np.append(R.T @ np.array([-3.0, 0.0]), 0.0)  # 3 N from the wall
+    for _ in range(c.cfg.contact_on_samples):
+        t += 1e-3
+        c.step(t, Q0, f_sensor, _des(x))
+    for speed, lam_d, floor in ((0.0, 0.0, 0.5), (10.0, 0.0, 1.0), (10.0, 2.0, 2.0)):
+        t += 1e-3
+        des = Desired(x, np.array([0.0, speed]), np.zeros(2), lam_d, 0.0, True)
+        out = c.step(t, Q0, f_sensor, des)
+        assert out.phase == PHASE_CONSTRAINED
+        assert out.delta_lambda == pytest.approx(3.0 - max(lam_d, floor), abs=1e-9)
+
+
+def test_camera_corrects_the_model_velocity_within_its_cap(regressor) -> None:
+    """offset_rate_tau_s > 0: the low-passed drift rate of the camera offset is added to the
+    model's image velocity, at most RATE_FRACTION of it (none while the arm is still)."""
+    from visforce_control.constrained_control import RATE_FRACTION
+
+    c = _ctrl(regressor, offset_rate_tau_s=0.05, init_time_s=0.0)
+    drift = np.array([3.0, -2.0])  # [px/s] what the estimated model misses
+    w = np.array([0.0, 0.2])  # [rad/s] joint motion
+    dt = 1e-3
+
+    def run(k0: int, n: int, moving: bool):
+        out = None
+        for k in range(k0, k0 + n):
+            t = k * dt
+            q = Q0 + (w * t if moving else w * k0 * dt)
+            out = c.step(t, q, np.zeros(3), _des(c.model.image(Q0)))
+            if k % 33 == 0:  # a camera frame, captured now
+                c.vision(t, c.model.image(q) + drift * t)
+        return out, q
+
+    out, q = run(0, 1000, True)
+    model = c.model.A @ c.model.jacobian(q) @ w
+    assert np.linalg.norm(drift) < RATE_FRACTION * np.linalg.norm(model)
+    assert np.allclose(out.x_s_dot - model, drift, atol=0.05)
+    out, _ = run(1000, 500, False)  # the arm stops: no model velocity, no correction
+    assert np.allclose(out.x_s_dot, 0.0, atol=1e-6)

@@ -37,12 +37,22 @@ Conventions (documented deviations from the paper's notation):
   delay the estimate; between frames x_s = x_s_hat(q) + r and x_s_dot = alpha_h_hat R J_hat
   q_dot. The offset absorbs the model's bias; what remains between frames is the change of
   that bias over one frame (about 10 % of the motion in 33 ms).
-* Joint velocity: Euler difference of the encoder positions through a 2nd-order 20 Hz
-  Butterworth low-pass (section X-A).
+* Camera-corrected image velocity (``offset_rate_tau_s`` > 0; 0 = off): x_s_dot from the
+  estimated model is off by the camera/arm estimate error (10-30 % of the motion), which the
+  per-frame position correction leaves as a tracking lag. The offset's drift rate between
+  frames, low-passed with time constant ``offset_rate_tau_s``, is added to x_s_dot, capped at
+  ``RATE_FRACTION`` (50 %) of the model velocity so that a stale rate cannot act when the
+  motion stops (touchdown).
+* Joint velocity: Euler difference of the encoder positions through a 2nd-order Butterworth
+  low-pass (section X-A: 20 Hz; ``velocity_cutoff_hz``).
 
-* A constrained phase tracks max(lambda_d, ``min_contact_force_N``) (0.5 N): at lambda_d = 0,
-  where the paper's force ramps start, a stiff wall gives force control nothing to hold on to
-  and the probe floats off the surface; metrics still score against the designer's lambda_d.
+* A constrained phase tracks max(lambda_d, ``min_contact_force_N`` + ``contact_force_per_px_s``
+  |x_sd_dot|): at lambda_d = 0, where the paper's force ramps start, a stiff wall gives force
+  control nothing to hold on to and the probe floats off the surface; and a probe sliding
+  along the wall needs more preload the faster (and harder accelerating) it slides, or the
+  contact creeps open and chatters (in the simulated wall about 1 N at the task's 20-40 px/s,
+  even for an ideal task-space controller). Metrics still score against the designer's
+  lambda_d. No task times or values enter: the floor follows the desired image speed.
 
 Phases: INIT (zero the JR3 bias under a high-gain joint PD, theta_hat = 0), FREE (Q = I,
 J_phi = 0), CONTACT (contact detected with hysteresis in a free phase; the free law still
@@ -66,6 +76,7 @@ from visforce_sim.sensors import Butterworth2
 PHASE_INIT, PHASE_FREE, PHASE_CONTACT, PHASE_CONSTRAINED, PHASE_HOLD, PHASE_STOP = range(6)
 PHASE_NAMES = ("INIT", "FREE", "CONTACT", "CONSTRAINED", "HOLD", "STOP")
 HISTORY = 1024  # encoder history [steps] for latency-compensated vision fusion
+RATE_FRACTION = 0.5  # the camera's velocity correction is at most this fraction of the model's
 
 
 @dataclass(frozen=True)
@@ -98,12 +109,14 @@ class ControllerConfig:
     contact_on_samples: int = 5  # ... for this many steps
     contact_off_N: float = 0.2  # contact lost below this ...
     contact_off_samples: int = 50  # ... for this many steps
-    min_contact_force_N: float = 0.5  # constrained phases track max(lambda_d, this)
+    min_contact_force_N: float = 0.5  # constrained phases track max(lambda_d, this ...
+    contact_force_per_px_s: float = 0.0  # ... + this * |x_sd_dot|) [N per px/s] (sliding)
     seek_px: float = 1.0  # constrained phase before contact: free law, target this far into it
     force_limit_N: float = 40.0  # stop above this normal force ...
     force_limit_samples: int = 20  # ... for this many steps (touchdown spikes are shorter)
     stop_damping: tuple[float, float] = (4.0, 0.4)  # [N m s/rad] in STOP
     vision_timeout_s: float = 0.15  # vision older than this -> HOLD
+    offset_rate_tau_s: float = 0.0  # low-pass of the camera offset's drift rate (0: not used)
     surface_normal: tuple[float, float] = (1.0, 0.0)  # n: base frame, into free space
     estimate_error: float = 0.1  # fraction on l1, l2, alpha_s, h, theta, beta_s
     estimate_signs: tuple[float, ...] = (1.0, -1.0, 1.0, 1.0, -1.0, 1.0)
@@ -137,10 +150,12 @@ class ControllerConfig:
         "contact_off_samples": (1, 10000),
         "force_limit_N": (0.1, 200.0),
         "min_contact_force_N": (0.0, 50.0),
+        "contact_force_per_px_s": (0.0, 10.0),
         "seek_px": (0.0, 20.0),
         "force_limit_samples": (1, 10000),
         "stop_damping": (0.0, 100.0),
         "vision_timeout_s": (0.001, 10.0),
+        "offset_rate_tau_s": (0.0, 10.0),
         "surface_normal": (-1.0, 1.0),
         "estimate_error": (0.0, 0.5),
         "estimate_signs": (-1.0, 1.0),
@@ -255,6 +270,8 @@ class VisualForceController:
         self._q_hist = np.zeros((HISTORY, 2))
         self._k_hist = np.full(HISTORY, -1, np.int64)
         self._offset: np.ndarray | None = None  # r = x_s_cam - x_s_hat(q) at the last frame
+        self._offset_rate = np.zeros(2)  # low-passed d r / d t [px/s]
+        self._t_offset = -math.inf  # capture time of the last offset
         self._t_vision = -math.inf
         self._q_hold: np.ndarray | None = None
         self._bias_sum, self._bias_n = np.zeros(3), 0
@@ -283,13 +300,19 @@ class VisualForceController:
         i = k % HISTORY
         if self._k_hist[i] != k or not np.all(np.isfinite(x_s)):
             return False
-        self._offset = np.asarray(x_s, float) - self.model.image(self._q_hist[i])
+        offset = np.asarray(x_s, float) - self.model.image(self._q_hist[i])
+        tau, gap = self.cfg.offset_rate_tau_s, t_capture - self._t_offset
+        if tau > 0.0 and self._offset is not None and 0.0 < gap < 0.5:
+            a = gap / (tau + gap)  # first-order low-pass of the offset drift rate
+            self._offset_rate += a * ((offset - self._offset) / gap - self._offset_rate)
+        self._offset, self._t_offset = offset, t_capture
         self._t_vision = max(self._t_vision, t_capture)
         return True
 
     def lose_vision(self) -> None:
         """The tracker reported LOST: treat vision as stale now."""
         self._t_vision = -math.inf
+        self._offset_rate[:] = 0.0
 
     def _normal_force(self, q: np.ndarray, f_sensor: np.ndarray) -> float:
         """lambda: the wall's normal force on the tip [N] from the JR3 (bias removed)."""
@@ -403,6 +426,11 @@ class VisualForceController:
         AJ = A @ J
         x_s = m.image(q) + self._offset
         x_s_dot = AJ @ qd
+        if c.offset_rate_tau_s > 0.0:  # the camera's correction of the model velocity
+            cap = RATE_FRACTION * float(np.linalg.norm(x_s_dot))
+            rate = self._offset_rate
+            norm = float(np.linalg.norm(rate))
+            x_s_dot = x_s_dot + (rate if norm <= cap else rate * (cap / norm))
         # visual errors and manifold, eq. (13)
         dx = x_s - des.x_sd
         dxd = x_s_dot - des.x_sd_dot
@@ -454,8 +482,10 @@ class VisualForceController:
             Jn_dot = (Jphi_dot - Jn * (Jn @ Jphi_dot)) / norm
             Q = np.eye(2) - np.outer(Jn, Jn)  # Q J_phi^T = 0
             Q_dot = -(np.outer(Jn_dot, Jn) + np.outer(Jn, Jn_dot))
-            # force errors and manifold, eq. (14); lambda_d never below the contact minimum
-            lam_d = max(des.lambda_d, c.min_contact_force_N)
+            # force errors and manifold, eq. (14); lambda_d never below the contact minimum,
+            # which grows with the desired sliding speed
+            floor = c.min_contact_force_N + c.contact_force_per_px_s * math.hypot(*des.x_sd_dot)
+            lam_d = max(des.lambda_d, floor)
             d_lam = lam - lam_d
             self._dF += d_lam * c.dt
             S_Fd = self._S_F0 * math.exp(-c.kappa_F * (t - self._t0_F))
