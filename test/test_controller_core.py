@@ -277,3 +277,30 @@ def test_camera_corrects_the_model_velocity_within_its_cap(regressor) -> None:
     assert np.allclose(out.x_s_dot - model, drift, atol=0.05)
     out, _ = run(1000, 500, False)  # the arm stops: no model velocity, no correction
     assert np.allclose(out.x_s_dot, 0.0, atol=1e-6)
+
+
+def test_vision_on_wall_clock_stamps_uses_the_nearest_encoder_reading(regressor) -> None:
+    # realtime: state stamps are not multiples of dt (jitter) and the controller may miss one
+    c = _ctrl(regressor, offset_rate_tau_s=0.0)
+    x_cam = c.model.image(Q0) + np.array([3.0, -2.0])
+    assert c.vision(0.0, x_cam) is False  # nothing stored yet (no empty slot is used)
+    rate = np.array([0.2, -0.1])  # [rad/s]
+    stamps = [k * 1e-3 + (0.0003 if k % 2 else -0.0002) for k in range(1, 40) if k != 20]
+    for t in stamps:
+        c.step(t, Q0 + rate * t, np.zeros(3), None)
+    for t_cap in (0.0151, 0.0199, 0.0203, 0.0307):
+        nearest = min(stamps, key=lambda s: abs(s - t_cap))
+        assert c.vision(t_cap, x_cam) is True
+        expected = x_cam - c.model.image(Q0 + rate * nearest)
+        assert np.allclose(c._offset, expected, atol=1e-12), t_cap
+    assert c.vision(0.1, x_cam) is False  # beyond the newest reading by more than one period
+    assert c.vision(0.02, np.array([np.nan, 1.0])) is False
+
+
+def test_velocity_over_a_missed_state_is_not_doubled(regressor) -> None:
+    c = _ctrl(regressor, velocity_cutoff_hz=400.0)
+    rate = np.array([0.3, -0.2])
+    for k in [*range(0, 50), 51]:  # state 50 never arrives
+        c.step(k * 1e-3, Q0 + rate * k * 1e-3, np.zeros(3), None)
+    # the step after the gap: Euler over 2 ms (over 1 ms it would read 2 x rate)
+    assert np.allclose(c._qd, rate, rtol=0.02), c._qd

@@ -215,6 +215,11 @@ class Output:
     in_contact: bool = False
 
 
+def _sign(x: float) -> float:
+    """np.sign for a float: -1, 0 or 1."""
+    return (x > 0.0) - (x < 0.0)
+
+
 def _inv2(M: np.ndarray) -> np.ndarray:
     a, b, c, d = M[0, 0], M[0, 1], M[1, 0], M[1, 1]
     det = a * d - b * c
@@ -255,9 +260,18 @@ class VisualForceController:
             self.model = ArmCameraModel.perturbed(new.estimate_error, new.estimate_signs)
         if "theorem" in changes and len(self.theta_hat) != self.n_params:
             self.theta_hat = np.zeros(self.n_params)
+        self._cache_model()
+
+    def _cache_model(self) -> None:
+        """Constants of the 1 kHz law: A = alpha_h R(theta), its inverse, the Y buffer."""
+        A = self.model.A
+        self._A = tuple(float(x) for x in A.ravel())
+        self._A_inv = tuple(float(x) for x in _inv2(A).ravel())
+        self._Y = np.zeros((2, self.n_params))
 
     def reset(self) -> None:
         c = self.cfg
+        self._cache_model()
         self._n = np.asarray(c.surface_normal, float)
         self._Kd = np.asarray(c.K_d, float)
         self._lim = np.asarray(c.tau_limit, float)
@@ -267,8 +281,10 @@ class VisualForceController:
         self._lam_buf = np.zeros(1)
         self._qd = np.zeros(2)
         self._q_prev: np.ndarray | None = None
+        self._k_prev = 0
         self._q_hist = np.zeros((HISTORY, 2))
         self._k_hist = np.full(HISTORY, -1, np.int64)
+        self._t_hist = np.zeros(HISTORY)
         self._offset: np.ndarray | None = None  # r = x_s_cam - x_s_hat(q) at the last frame
         self._offset_rate = np.zeros(2)  # low-passed d r / d t [px/s]
         self._t_offset = -math.inf  # capture time of the last offset
@@ -277,9 +293,9 @@ class VisualForceController:
         self._bias_sum, self._bias_n = np.zeros(3), 0
         self._bias = np.zeros(3)
         self._t_start: float | None = None  # first step after INIT (visual t0)
-        self._S_s0 = np.zeros(2)
-        self._I_s = np.zeros(2)  # int S_s_delta (13)
-        self._I_sgn_s = np.zeros(2)  # int sign(S_s_delta) (13)
+        self._S_s0 = (0.0, 0.0)
+        self._I_s = [0.0, 0.0]  # int S_s_delta (13)
+        self._I_sgn_s = [0.0, 0.0]  # int sign(S_s_delta) (13)
         self._constrained = False
         self._t0_F = 0.0
         self._dF = 0.0  # Delta F = int Delta lambda (14)
@@ -295,10 +311,18 @@ class VisualForceController:
     # ---- sensors ---------------------------------------------------------------------------
     def vision(self, t_capture: float, x_s: np.ndarray) -> bool:
         """A camera measurement of the marker at capture time ``t_capture``. Returns False
-        when the encoder reading of that time is no longer in the history (too old)."""
+        when no encoder reading within one period of that time is in the history (too old,
+        or missed). On the wall clock stamps are not multiples of dt and a late controller
+        may skip states: the nearest stored reading of the steps around t_capture is used."""
+        if not np.all(np.isfinite(x_s)):
+            return False
         k = int(round(t_capture / self.cfg.dt))
-        i = k % HISTORY
-        if self._k_hist[i] != k or not np.all(np.isfinite(x_s)):
+        i, best = -1, self.cfg.dt * (1.0 + 1e-6)
+        for kk in (k, k - 1, k + 1, k - 2, k + 2):  # on a tie the earlier candidate stays
+            j = kk % HISTORY
+            if kk >= 0 and self._k_hist[j] == kk and abs(self._t_hist[j] - t_capture) < best:
+                i, best = j, abs(self._t_hist[j] - t_capture)
+        if i < 0:
             return False
         offset = np.asarray(x_s, float) - self.model.image(self._q_hist[i])
         tau, gap = self.cfg.offset_rate_tau_s, t_capture - self._t_offset
@@ -327,8 +351,12 @@ class VisualForceController:
         q = np.asarray(q, float)
         k = int(round(t / c.dt))
         self._q_hist[k % HISTORY], self._k_hist[k % HISTORY] = q, k
-        qd_raw = np.zeros(2) if self._q_prev is None else (q - self._q_prev) / c.dt
-        self._q_prev = q
+        self._t_hist[k % HISTORY] = t
+        if self._q_prev is None:
+            qd_raw = np.zeros(2)
+        else:  # Euler over the steps since the last state (more than one if states were missed)
+            qd_raw = (q - self._q_prev) / (max(1, k - self._k_prev) * c.dt)
+        self._q_prev, self._k_prev = q, k
         qd = self._vel(qd_raw, self._qd)  # Euler + 2nd-order Butterworth (section X-A)
 
         if self._q_hold is None:
@@ -409,62 +437,78 @@ class VisualForceController:
         return out
 
     def _law(self, t: float, q: np.ndarray, qd: np.ndarray, lam: float, des: Desired) -> Output:
+        # Scalar arithmetic on the 2x2 quantities: a numpy call costs ~1 us, and the law made
+        # about a hundred of them per step (controller_bench: 0.16-0.22 ms -> see README).
         c, m = self.cfg, self.model
-        # fused image position and velocity (camera offset + encoder prediction), eqs. (7)-(9)
-        J = m.jacobian(q)
-        A = m.A
+        dt = c.dt
+        n0, n1 = float(self._n[0]), float(self._n[1])
+        q0, q1 = float(q[0]), float(q[1])
+        w0, w1 = float(qd[0]), float(qd[1])
+        # estimated kinematics: f_hat (5), J_hat (6) and its derivative
+        l1, l2 = float(m.l1), float(m.l2)
+        s1, c1 = math.sin(q0), math.cos(q0)
+        s12, c12 = math.sin(q0 + q1), math.cos(q0 + q1)
+        j00, j01 = -l1 * s1 - l2 * s12, -l2 * s12
+        j10, j11 = l1 * c1 + l2 * c12, l2 * c12
+        w12 = w0 + w1
+        jd00, jd01 = -l1 * c1 * w0 - l2 * c12 * w12, -l2 * c12 * w12
+        jd10, jd11 = -l1 * s1 * w0 - l2 * s12 * w12, -l2 * s12 * w12
+        a00, a01, a10, a11 = self._A  # alpha_h R(theta) of eq. (7)
+        xsd0, xsd1 = float(des.x_sd[0]), float(des.x_sd[1])
+        vsd0, vsd1 = float(des.x_sd_dot[0]), float(des.x_sd_dot[1])
+        asd0, asd1 = float(des.x_sd_ddot[0]), float(des.x_sd_ddot[1])
         if des.constrained and not self._contact and c.seek_px > 0.0:
-            into = A @ -self._n  # the image direction into the surface (estimated camera)
-            des = Desired(
-                des.x_sd + c.seek_px * into / np.linalg.norm(into),
-                des.x_sd_dot,
-                des.x_sd_ddot,
-                des.lambda_d,
-                des.lambda_d_dot,
-                des.constrained,
-            )
-        AJ = A @ J
-        x_s = m.image(q) + self._offset
-        x_s_dot = AJ @ qd
+            i0, i1 = -(a00 * n0 + a01 * n1), -(a10 * n0 + a11 * n1)  # image dir. into the wall
+            k = c.seek_px / math.hypot(i0, i1)
+            xsd0, xsd1 = xsd0 + k * i0, xsd1 + k * i1
+        # fused image position and velocity (camera offset + encoder prediction), eqs. (7)-(9)
+        fx, fy = l1 * c1 + l2 * c12, l1 * s1 + l2 * s12
+        bs0, bs1 = float(m.beta_s[0]), float(m.beta_s[1])
+        off0, off1 = float(self._offset[0]), float(self._offset[1])
+        xs0 = a00 * fx + a01 * fy + bs0 + off0
+        xs1 = a10 * fx + a11 * fy + bs1 + off1
+        aj00, aj01 = a00 * j00 + a01 * j10, a00 * j01 + a01 * j11
+        aj10, aj11 = a10 * j00 + a11 * j10, a10 * j01 + a11 * j11
+        vs0, vs1 = aj00 * w0 + aj01 * w1, aj10 * w0 + aj11 * w1
         if c.offset_rate_tau_s > 0.0:  # the camera's correction of the model velocity
-            cap = RATE_FRACTION * float(np.linalg.norm(x_s_dot))
-            rate = self._offset_rate
-            norm = float(np.linalg.norm(rate))
-            x_s_dot = x_s_dot + (rate if norm <= cap else rate * (cap / norm))
+            cap = RATE_FRACTION * math.hypot(vs0, vs1)
+            r0, r1 = float(self._offset_rate[0]), float(self._offset_rate[1])
+            norm = math.hypot(r0, r1)
+            k = 1.0 if norm <= cap else cap / norm
+            vs0, vs1 = vs0 + k * r0, vs1 + k * r1
         # visual errors and manifold, eq. (13)
-        dx = x_s - des.x_sd
-        dxd = x_s_dot - des.x_sd_dot
-        S_s = dxd + c.alpha * dx
+        dx0, dx1 = xs0 - xsd0, xs1 - xsd1
+        dxd0, dxd1 = vs0 - vsd0, vs1 - vsd1
+        Ss0, Ss1 = dxd0 + c.alpha * dx0, dxd1 + c.alpha * dx1
         if self._t_start is None:  # visual t0: S_sd = S_s(t0) exp(-kappa_s (t - t0))
-            self._t_start, self._S_s0 = t, S_s.copy()
+            self._t_start, self._S_s0 = t, (Ss0, Ss1)
         decay_s = math.exp(-c.kappa_s * (t - self._t_start))
-        S_sd = self._S_s0 * decay_s
-        S_sd_dot = -c.kappa_s * S_sd
-        S_sdelta = S_s - S_sd
-        self._I_s += S_sdelta * c.dt
-        self._I_sgn_s += np.sign(S_sdelta) * c.dt
-        x_r_dot = (
-            des.x_sd_dot
-            - c.alpha * dx
-            + S_sd
-            - c.gamma_s1 * self._I_s
-            - c.gamma_s2 * self._I_sgn_s
-        )  # (13)
-        S_vs = S_sdelta + c.gamma_s1 * self._I_s + c.gamma_s2 * self._I_sgn_s  # (15)
-        x_r_ddot = (
-            des.x_sd_ddot
-            - c.alpha * dxd
-            + S_sd_dot
-            - c.gamma_s1 * S_sdelta
-            - c.gamma_s2 * np.tanh(c.v_s * S_sdelta)
-        )  # (23)
+        Ssd0, Ssd1 = self._S_s0[0] * decay_s, self._S_s0[1] * decay_s
+        Sdl0, Sdl1 = Ss0 - Ssd0, Ss1 - Ssd1  # S_s_delta
+        I_s, I_g = self._I_s, self._I_sgn_s
+        I_s[0] += Sdl0 * dt
+        I_s[1] += Sdl1 * dt
+        I_g[0] += _sign(Sdl0) * dt
+        I_g[1] += _sign(Sdl1) * dt
+        g1, g2 = c.gamma_s1, c.gamma_s2
+        xr0 = vsd0 - c.alpha * dx0 + Ssd0 - g1 * I_s[0] - g2 * I_g[0]  # (13)
+        xr1 = vsd1 - c.alpha * dx1 + Ssd1 - g1 * I_s[1] - g2 * I_g[1]
+        Svs0 = Sdl0 + g1 * I_s[0] + g2 * I_g[0]  # (15)
+        Svs1 = Sdl1 + g1 * I_s[1] + g2 * I_g[1]
+        ks = c.kappa_s
+        xrr0 = asd0 - c.alpha * dxd0 - ks * Ssd0 - g1 * Sdl0 - g2 * math.tanh(c.v_s * Sdl0)  # (23)
+        xrr1 = asd1 - c.alpha * dxd1 - ks * Ssd1 - g1 * Sdl1 - g2 * math.tanh(c.v_s * Sdl1)
 
-        # J_Rinv_hat = J_hat^-1 R^-1 alpha_h^-1 (10) and its time derivative
-        J_inv = _inv2(J)
-        A_inv = _inv2(A)
-        J_Rinv = J_inv @ A_inv
-        J_dot = m.jacobian_dot(q, qd)
-        J_Rinv_dot = -J_inv @ J_dot @ J_Rinv
+        # J_Rinv_hat = J_hat^-1 R^-1 alpha_h^-1 (10) and its time derivative -J^-1 J_dot J_Rinv
+        det = j00 * j11 - j01 * j10
+        ji00, ji01, ji10, ji11 = j11 / det, -j01 / det, -j10 / det, j00 / det
+        ai00, ai01, ai10, ai11 = self._A_inv
+        R00, R01 = ji00 * ai00 + ji01 * ai10, ji00 * ai01 + ji01 * ai11
+        R10, R11 = ji10 * ai00 + ji11 * ai10, ji10 * ai01 + ji11 * ai11
+        t00, t01 = jd00 * R00 + jd01 * R10, jd00 * R01 + jd01 * R11  # J_dot J_Rinv
+        t10, t11 = jd10 * R00 + jd11 * R10, jd10 * R01 + jd11 * R11
+        Rd00, Rd01 = -(ji00 * t00 + ji01 * t10), -(ji00 * t01 + ji01 * t11)
+        Rd10, Rd11 = -(ji10 * t00 + ji11 * t10), -(ji10 * t01 + ji11 * t11)
 
         # constraint: Q, J_phi (normalised) and their derivatives (section VI). The force
         # terms act only once contact is detected (hysteresis): before that a constrained
@@ -475,62 +519,74 @@ class VisualForceController:
             self._t0_F, self._dF, self._I_F, self._I_sgn_F, self._S_F0 = t, 0.0, 0.0, 0.0, 0.0
         self._constrained = constrained
         if constrained:
-            Jphi = self._n @ J  # J_phi = n^T J_hat (1x2) [m/rad]
-            Jphi_dot = self._n @ J_dot
-            norm = math.hypot(Jphi[0], Jphi[1])
-            Jn = Jphi / norm  # normalised J_phi
-            Jn_dot = (Jphi_dot - Jn * (Jn @ Jphi_dot)) / norm
-            Q = np.eye(2) - np.outer(Jn, Jn)  # Q J_phi^T = 0
-            Q_dot = -(np.outer(Jn_dot, Jn) + np.outer(Jn, Jn_dot))
+            p0, p1 = n0 * j00 + n1 * j10, n0 * j01 + n1 * j11  # J_phi = n^T J_hat [m/rad]
+            pd0, pd1 = n0 * jd00 + n1 * jd10, n0 * jd01 + n1 * jd11
+            norm = math.hypot(p0, p1)
+            e0, e1 = p0 / norm, p1 / norm  # normalised J_phi
+            proj = e0 * pd0 + e1 * pd1
+            ed0, ed1 = (pd0 - e0 * proj) / norm, (pd1 - e1 * proj) / norm
+            Q00, Q01, Q11 = 1.0 - e0 * e0, -e0 * e1, 1.0 - e1 * e1  # Q J_phi^T = 0
+            Qd00, Qd01, Qd11 = -2.0 * ed0 * e0, -(ed0 * e1 + e0 * ed1), -2.0 * ed1 * e1
             # force errors and manifold, eq. (14); lambda_d never below the contact minimum,
             # which grows with the desired sliding speed
-            floor = c.min_contact_force_N + c.contact_force_per_px_s * math.hypot(*des.x_sd_dot)
+            floor = c.min_contact_force_N + c.contact_force_per_px_s * math.hypot(vsd0, vsd1)
             lam_d = max(des.lambda_d, floor)
             d_lam = lam - lam_d
-            self._dF += d_lam * c.dt
+            self._dF += d_lam * dt
             S_Fd = self._S_F0 * math.exp(-c.kappa_F * (t - self._t0_F))
             S_Fd_dot = -c.kappa_F * S_Fd
             S_Fdelta = self._dF - S_Fd
-            self._I_F += S_Fdelta * c.dt
-            self._I_sgn_F += math.copysign(1.0, S_Fdelta) * c.dt if S_Fdelta else 0.0
+            self._I_F += S_Fdelta * dt
+            self._I_sgn_F += math.copysign(1.0, S_Fdelta) * dt if S_Fdelta else 0.0
             q_rf_dot = self._dF - S_Fd + c.gamma_F1 * self._I_F + c.gamma_F2 * self._I_sgn_F
             S_vF = q_rf_dot  # (15): S_vF = S_Fdelta + gamma_F1 int + gamma_F2 int sgn
             q_rf_ddot = (
                 d_lam - S_Fd_dot + c.gamma_F1 * S_Fdelta + c.gamma_F2 * math.tanh(c.v_f * S_Fdelta)
             )  # (24)
         else:  # free motion: Q = I, J_phi = 0
-            Jphi = Jn = Jn_dot = np.zeros(2)
-            Q, Q_dot = np.eye(2), np.zeros((2, 2))
+            p0 = p1 = e0 = e1 = ed0 = ed1 = 0.0
+            Q00, Q01, Q11 = 1.0, 0.0, 1.0
+            Qd00 = Qd01 = Qd11 = 0.0
             d_lam = S_Fdelta = q_rf_dot = S_vF = q_rf_ddot = 0.0
 
         # uncalibrated nominal reference and joint error surface, eqs. (16)-(17)
-        QJ = Q @ J_Rinv
-        q_r_dot = QJ @ x_r_dot + c.beta * Jn * q_rf_dot
-        S_q = qd - q_r_dot
+        u0, u1 = R00 * xr0 + R01 * xr1, R10 * xr0 + R11 * xr1  # J_Rinv x_r_dot
+        b = c.beta
+        qr0 = Q00 * u0 + Q01 * u1 + b * e0 * q_rf_dot
+        qr1 = Q01 * u0 + Q11 * u1 + b * e1 * q_rf_dot
+        Sq0, Sq1 = w0 - qr0, w1 - qr1
         # continuous part of its derivative, eq. (22)
-        q_r_ddot = (
-            QJ @ x_r_ddot
-            + Q_dot @ J_Rinv @ x_r_dot
-            + Q @ J_Rinv_dot @ x_r_dot
-            + c.beta * (Jn * q_rf_ddot + Jn_dot * q_rf_dot)
-        )
+        r0 = (
+            R00 * xrr0 + R01 * xrr1 + Rd00 * xr0 + Rd01 * xr1
+        )  # J_Rinv x_r_ddot + J_Rinv_dot x_r_dot
+        r1 = R10 * xrr0 + R11 * xrr1 + Rd10 * xr0 + Rd11 * xr1
+        qrr0 = Q00 * r0 + Q01 * r1 + Qd00 * u0 + Qd01 * u1 + b * (e0 * q_rf_ddot + ed0 * q_rf_dot)
+        qrr1 = Q01 * r0 + Q11 * r1 + Qd01 * u0 + Qd11 * u1 + b * (e1 * q_rf_ddot + ed1 * q_rf_dot)
 
         # regressor, evaluated at the nominal references (25), (31)
-        Y = self._regressor(q, qd, q_r_dot, q_r_ddot, J, S_q, constrained)
-        tau = -self._Kd * S_q + Y @ self.theta_hat  # (27) / (32)
-        if constrained:
-            tau += Jphi * (-lam_d + c.eta * self._dF)  # J_phi+^T (-lambda_d + eta dF)
-            tau += c.beta * Jn * (math.tanh(c.v_f * S_Fdelta) + c.eta * self._I_sgn_F)
-        self.theta_hat = self.theta_hat - c.Gamma * c.dt * (Y.T @ S_q)  # (28) / (33)
+        q_r_dot = np.array([qr0, qr1])
+        S_q = np.array([Sq0, Sq1])
+        Y = self._regressor(q, (w0, w1), q_r_dot, np.array([qrr0, qrr1]), j00, j01, j10, j11,
+                            Sq0, Sq1, constrained)  # fmt: skip
+        theta = self.theta_hat
+        tau = Y @ theta  # (27) / (32)
+        tau[0] -= self._Kd[0] * Sq0
+        tau[1] -= self._Kd[1] * Sq1
+        if constrained:  # J_phi+^T (-lambda_d + eta dF) + beta J_phi (tanh + eta int sgn)
+            kf = -lam_d + c.eta * self._dF
+            kb = b * (math.tanh(c.v_f * S_Fdelta) + c.eta * self._I_sgn_F)
+            tau[0] += p0 * kf + e0 * kb
+            tau[1] += p1 * kf + e1 * kb
+        self.theta_hat = theta - (c.Gamma * dt) * (Y.T @ S_q)  # (28) / (33)
 
         return Output(
             tau=tau,
-            x_s=x_s,
-            x_s_dot=x_s_dot,
-            delta_x_s=dx,
-            delta_x_s_dot=dxd,
-            s_s_delta=S_sdelta,
-            s_vs=S_vs,
+            x_s=np.array([xs0, xs1]),
+            x_s_dot=np.array([vs0, vs1]),
+            delta_x_s=np.array([dx0, dx1]),
+            delta_x_s_dot=np.array([dxd0, dxd1]),
+            s_s_delta=np.array([Sdl0, Sdl1]),
+            s_vs=np.array([Svs0, Svs1]),
             lambda_meas=lam,
             delta_lambda=d_lam,
             delta_f=self._dF,
@@ -540,17 +596,23 @@ class VisualForceController:
             q_dot_r=q_r_dot,
         )
 
-    def _regressor(self, q, qd, q_r_dot, q_r_ddot, J, S_q, constrained: bool) -> np.ndarray:
-        """[Y_b(q, q_r_dot, q_r_ddot) | J^T E J q_dot (B_t) | T2: diag(q_r_dot) | Y_f]."""
-        cols = [self.Y_dyn(q, q_r_dot, q_r_ddot)]
+    def _regressor(
+        self, q, qd, q_r_dot, q_r_ddot, j00, j01, j10, j11, Sq0, Sq1, constrained: bool
+    ) -> np.ndarray:
+        """[Y_b(q, q_r_dot, q_r_ddot) | J^T E J q_dot (B_t) | T2: diag(q_r_dot) | Y_f],
+        filled into one buffer (the zero entries are never written)."""
+        Y, p = self._Y, self.Y_dyn.p
+        Y[:, :p] = self.Y_dyn(q, q_r_dot, q_r_ddot)
         if constrained:  # viscous contact friction J^T B_t J q_dot, B_t symmetric, eq. (1)
-            v = J @ qd
-            cols.append(np.column_stack([J[0] * v[0], J[0] * v[1] + J[1] * v[0], J[1] * v[1]]))
+            v0, v1 = j00 * qd[0] + j01 * qd[1], j10 * qd[0] + j11 * qd[1]
+            Y[0, p], Y[1, p] = j00 * v0, j01 * v0
+            Y[0, p + 1], Y[1, p + 1] = j00 * v1 + j10 * v0, j01 * v1 + j11 * v0
+            Y[0, p + 2], Y[1, p + 2] = j10 * v1, j11 * v1
         else:
-            cols.append(np.zeros((2, 3)))
+            Y[:, p : p + 3] = 0.0
         if self.cfg.theorem == 2:  # sigma_12 q_dot_r and the LuGre regressor Y_f, eq. (31)
-            th = np.tanh(self.cfg.xi_f * S_q)
-            cols.append(np.diag(q_r_dot))
-            cols.append(np.diag(np.abs(qd) * th))
-            cols.append(np.diag(th))
-        return np.hstack(cols)
+            th0, th1 = math.tanh(self.cfg.xi_f * Sq0), math.tanh(self.cfg.xi_f * Sq1)
+            Y[0, p + 3], Y[1, p + 4] = q_r_dot[0], q_r_dot[1]
+            Y[0, p + 5], Y[1, p + 6] = abs(qd[0]) * th0, abs(qd[1]) * th1
+            Y[0, p + 7], Y[1, p + 8] = th0, th1
+        return Y
