@@ -13,6 +13,8 @@ sim:
                                   # (generous: a loaded machine must not change a lockstep run)
       start_timeout_s: 10.0       # [s wall] wait this long for a controller before stepping alone
     realtime:
+      sched_priority: 30          # SCHED_FIFO priority of the sim's threads [0 = normal policy, 98];
+                                  # without it the 2-core graph misses most 1 ms deadlines
       command_timeout_s: 0.005    # [s] no fresh command for this long -> safe torque (5 ms)
 
     camera:

@@ -56,6 +56,7 @@ from visforce_msgs.msg import (
 )
 from visforce_tools.node_main import run_node
 from visforce_tools.params import P, declare
+from visforce_tools.rt import set_fifo_priority
 
 NS = 1_000_000_000
 STRUCTURAL = {"theorem", "estimate_error", "estimate_signs", "dt", "velocity_cutoff_hz"}
@@ -89,7 +90,14 @@ PARAMS = [
     P("clock_mode", "lockstep", "lockstep or realtime", choices=("lockstep", "realtime")),
     P("vision_delay_s", 0.030, "lockstep: a frame is used this long after capture [s]", 0.0, 1.0),
     P("sync_timeout_s", 2.0, "lockstep: wall wait for a missing input [s]", 0.01, 60.0),
-
+    P(
+        "realtime.sched_priority",
+        0,
+        "realtime: SCHED_FIFO priority of the controller's threads (0 = normal policy)",
+        0,
+        98,
+        read_only=True,
+    ),
     P("joint_names", ["joint1", "joint2"], "joint names, in command order", length=2),
     *_gain_params(),
 ]
@@ -139,6 +147,10 @@ class ControllerNode(Node):
         self.lateness: list[float] = []
         if self.lockstep:
             self.create_timer(0.005, self._try_step)  # enforces sync_timeout_s
+        else:
+            problem = set_fifo_priority(int(self.p["realtime.sched_priority"]))
+            if problem:
+                self.get_logger().warn(f"realtime.sched_priority: {problem}")
         self.get_logger().info(
             f"controller ready: Theorem {self.p['theorem']}, {self.p['clock_mode']} clock, "
             f"{self.ctrl.n_params} adaptive parameters, estimate error "

@@ -45,6 +45,7 @@ from visforce_sim.render_process import SLOTS, ProcessRenderer, RenderJob
 from visforce_sim.station import Station, StationConfig
 from visforce_sim.watchdog import Watchdog, WatchdogConfig
 from visforce_tools.node_main import executor_alive, run_node, spin
+from visforce_tools.rt import set_fifo_priority
 from visforce_tools.params import P, declare
 
 NS_PER_STEP = 1_000_000  # 1 ms physics / control period
@@ -85,6 +86,14 @@ PARAMS = [
         "and /camera/image_raw this many (tracker, recorder)",
         0,
         100,
+    ),
+    P(
+        "realtime.sched_priority",
+        0,
+        "realtime: SCHED_FIFO priority of the sim's threads (0 = normal policy)",
+        0,
+        98,
+        read_only=True,
     ),
     P(
         "realtime.command_timeout_s",
@@ -163,6 +172,9 @@ class SimNode(Node):
         if self.lockstep:
             self._timer = self.create_timer(0.002, self._lockstep_watch)
         else:
+            problem = set_fifo_priority(int(self.p["realtime.sched_priority"]))
+            if problem:
+                self.get_logger().warn(f"realtime.sched_priority: {problem}")
             self._publish_state()
         self.get_logger().info(
             f"station ready: {self.p['clock_mode']} clock, camera "

@@ -1,0 +1,38 @@
+"""Real-time scheduling for the 1 kHz nodes on the wall clock (``clock_mode: realtime``).
+
+A real station runs its servo loop under a real-time policy so that a busy machine delays it
+by microseconds, not by a scheduler slice. On this 2-core machine the realtime graph (five
+Python processes) otherwise misses most 1 ms deadlines: the sim's step lateness was p50 3.9 ms
+under the default policy. Nothing here imports rclpy.
+"""
+
+from __future__ import annotations
+
+import os
+
+
+def set_fifo_priority(priority: int) -> str | None:
+    """Put every thread of this process under SCHED_FIFO at ``priority`` (1-98; 0 leaves the
+    policy alone). Child processes start under the normal policy again (SCHED_RESET_ON_FORK),
+    so e.g. a renderer does not compete with the loop. The kernel's RT throttling
+    (``/proc/sys/kernel/sched_rt_runtime_us``) still leaves the rest of the machine 5 %.
+
+    Returns None on success, else why it failed (the caller logs it and runs on).
+    """
+    if priority <= 0:
+        return None
+    if not hasattr(os, "sched_setscheduler"):
+        return "SCHED_FIFO: not supported on this platform"
+    policy = os.SCHED_FIFO | getattr(os, "SCHED_RESET_ON_FORK", 0)
+    try:
+        for tid in sorted(int(t) for t in os.listdir("/proc/self/task")):
+            try:
+                os.sched_setscheduler(tid, policy, os.sched_param(priority))
+            except ProcessLookupError:  # a thread that just ended
+                continue
+    except (PermissionError, OSError) as exc:
+        return (
+            f"SCHED_FIFO priority {priority}: {exc} (needs root, CAP_SYS_NICE or an rtprio "
+            "limit); running under the normal policy"
+        )
+    return None
