@@ -7,19 +7,20 @@ sim:
     max_duration_s: 0.0           # stop stepping after this sim time (0 = run forever)
     initial_q: [-2.0866, 2.3787]  # [rad] tip in free space at (u, v) = (230, 100) px
     publish_ground_truth: true    # /sim/ground_truth, for tests and reports only
+    sched_priority: 30            # SCHED_FIFO priority of the sim's threads [0 = normal policy, 98]:
+                                  # on 2 cores the realtime graph otherwise misses most 1 ms deadlines
 
     lockstep:
       command_timeout_s: 2.0      # [s wall] wait for the command answering a state; then safe torque
                                   # (generous: a loaded machine must not change a lockstep run)
       start_timeout_s: 10.0       # [s wall] wait this long for a controller before stepping alone
     realtime:
-      sched_priority: 30          # SCHED_FIFO priority of the sim's threads [0 = normal policy, 98];
-                                  # without it the 2-core graph misses most 1 ms deadlines
       command_timeout_s: 0.005    # [s] no fresh command for this long -> safe torque (5 ms)
 
     camera:
       enabled: true
       rate_hz: 30.0               # [Hz] capture rate (one frame every 33 or 34 steps)
+      render_priority: 0          # SCHED_FIFO priority of the renderer process (0 = normal policy)
       latency_s: 0.02             # [s] capture-to-publication delay (header.stamp = capture);
                                   # the frame renders meanwhile, so physics never waits for it
 

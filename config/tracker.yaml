@@ -7,6 +7,7 @@ tracker:
     v_min: 120           # minimum value
     mono_min: 200        # mono8 frames: intensity threshold
     weight_floor: 20     # sub-pixel weights: chroma below this counts for nothing
+    sched_priority: 0    # SCHED_FIFO priority (0 = normal policy); 20 on 2 cores starves the renderer and the recorder
     min_area: 6          # [px] smaller blobs are noise / an occluded marker -> LOST
     roi_size: 64         # [px] search window around the last position
     expected_area_px: 0.0  # quality reference area (0 = learn from the frames)

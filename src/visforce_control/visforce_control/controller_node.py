@@ -91,9 +91,9 @@ PARAMS = [
     P("vision_delay_s", 0.030, "lockstep: a frame is used this long after capture [s]", 0.0, 1.0),
     P("sync_timeout_s", 2.0, "lockstep: wall wait for a missing input [s]", 0.01, 60.0),
     P(
-        "realtime.sched_priority",
+        "sched_priority",
         0,
-        "realtime: SCHED_FIFO priority of the controller's threads (0 = normal policy)",
+        "SCHED_FIFO priority of the controller's threads (0 = normal policy)",
         0,
         98,
         read_only=True,
@@ -147,10 +147,9 @@ class ControllerNode(Node):
         self.lateness: list[float] = []
         if self.lockstep:
             self.create_timer(0.005, self._try_step)  # enforces sync_timeout_s
-        else:
-            problem = set_fifo_priority(int(self.p["realtime.sched_priority"]))
-            if problem:
-                self.get_logger().warn(f"realtime.sched_priority: {problem}")
+        problem = set_fifo_priority(int(self.p["sched_priority"]))
+        if problem:
+            self.get_logger().warn(f"sched_priority: {problem}")
         self.get_logger().info(
             f"controller ready: Theorem {self.p['theorem']}, {self.p['clock_mode']} clock, "
             f"{self.ctrl.n_params} adaptive parameters, estimate error "

@@ -113,6 +113,11 @@ class ProcessRenderer:
         if kind != "ready":
             raise RuntimeError(f"render process failed to start: {err}")
 
+    @property
+    def pid(self) -> int | None:
+        """The renderer process's pid (e.g. to give it a scheduling priority)."""
+        return self._proc.pid
+
     def in_flight(self) -> int:
         """Frames submitted and not yet collected."""
         with self._lock:

@@ -45,8 +45,8 @@ from visforce_sim.render_process import SLOTS, ProcessRenderer, RenderJob
 from visforce_sim.station import Station, StationConfig
 from visforce_sim.watchdog import Watchdog, WatchdogConfig
 from visforce_tools.node_main import executor_alive, run_node, spin
-from visforce_tools.rt import set_fifo_priority
 from visforce_tools.params import P, declare
+from visforce_tools.rt import set_fifo_priority
 
 NS_PER_STEP = 1_000_000  # 1 ms physics / control period
 DT = 1e-3
@@ -88,9 +88,17 @@ PARAMS = [
         100,
     ),
     P(
-        "realtime.sched_priority",
+        "sched_priority",
         0,
-        "realtime: SCHED_FIFO priority of the sim's threads (0 = normal policy)",
+        "SCHED_FIFO priority of the sim's threads (0 = normal policy)",
+        0,
+        98,
+        read_only=True,
+    ),
+    P(
+        "camera.render_priority",
+        0,
+        "SCHED_FIFO priority of the renderer process (0 = normal policy)",
         0,
         98,
         read_only=True,
@@ -162,6 +170,15 @@ class SimNode(Node):
         self._gt.header.frame_id = "base"
 
         self._renderer = ProcessRenderer(self._station_cfg) if self.p["camera.enabled"] else None
+        problem = set_fifo_priority(int(self.p["sched_priority"]))
+        if problem:
+            self.get_logger().warn(f"sched_priority: {problem}")
+        if self._renderer is not None:  # its GL threads start later: they inherit the policy
+            problem = set_fifo_priority(
+                int(self.p["camera.render_priority"]), self._renderer.pid, reset_on_fork=False
+            )
+            if problem:
+                self.get_logger().warn(f"camera.render_priority: {problem}")
         self._info = self._camera_info_msg()
         self.lateness: list[float] = []  # realtime: lateness of each step [s]
         self.frames_dropped = 0
@@ -172,9 +189,6 @@ class SimNode(Node):
         if self.lockstep:
             self._timer = self.create_timer(0.002, self._lockstep_watch)
         else:
-            problem = set_fifo_priority(int(self.p["realtime.sched_priority"]))
-            if problem:
-                self.get_logger().warn(f"realtime.sched_priority: {problem}")
             self._publish_state()
         self.get_logger().info(
             f"station ready: {self.p['clock_mode']} clock, camera "

@@ -11,10 +11,14 @@ from __future__ import annotations
 import os
 
 
-def set_fifo_priority(priority: int) -> str | None:
-    """Put every thread of this process under SCHED_FIFO at ``priority`` (1-98; 0 leaves the
-    policy alone). Child processes start under the normal policy again (SCHED_RESET_ON_FORK),
-    so e.g. a renderer does not compete with the loop. The kernel's RT throttling
+def set_fifo_priority(
+    priority: int, pid: int | None = None, reset_on_fork: bool = True
+) -> str | None:
+    """Put every thread of process ``pid`` (default: this one) under SCHED_FIFO at
+    ``priority`` (1-98; 0 leaves the policy alone). With ``reset_on_fork`` threads and
+    processes started later begin under the normal policy (SCHED_RESET_ON_FORK), so e.g. a
+    renderer does not compete with the loop; without it (for a process that is still starting
+    its threads) they inherit the priority. The kernel's RT throttling
     (``/proc/sys/kernel/sched_rt_runtime_us``) still leaves the rest of the machine 5 %.
 
     Returns None on success, else why it failed (the caller logs it and runs on).
@@ -23,9 +27,9 @@ def set_fifo_priority(priority: int) -> str | None:
         return None
     if not hasattr(os, "sched_setscheduler"):
         return "SCHED_FIFO: not supported on this platform"
-    policy = os.SCHED_FIFO | getattr(os, "SCHED_RESET_ON_FORK", 0)
+    policy = os.SCHED_FIFO | (getattr(os, "SCHED_RESET_ON_FORK", 0) if reset_on_fork else 0)
     try:
-        for tid in sorted(int(t) for t in os.listdir("/proc/self/task")):
+        for tid in sorted(int(t) for t in os.listdir(f"/proc/{pid or 'self'}/task")):
             try:
                 os.sched_setscheduler(tid, policy, os.sched_param(priority))
             except ProcessLookupError:  # a thread that just ended

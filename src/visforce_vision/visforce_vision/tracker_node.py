@@ -25,6 +25,7 @@ from sensor_msgs.msg import CameraInfo, Image
 from visforce_msgs.msg import ImageFeatures
 from visforce_tools.node_main import run_node
 from visforce_tools.params import P, declare
+from visforce_tools.rt import set_fifo_priority
 from visforce_vision.marker_tracker import ERROR, TRACKING, MarkerTracker, TrackerConfig, as_image
 
 PARAMS = [
@@ -39,6 +40,14 @@ PARAMS = [
     P("expected_area_px", 0.0, "reference marker area for quality (0: learn) [px]", 0.0, 1e6),
     P("marker_id", 0, "id published for the marker", 0, 2**31 - 1),
     P("debug_image", False, "publish /tracker/debug_image"),
+    P(
+        "sched_priority",
+        0,
+        "SCHED_FIFO priority of the tracker's threads (0 = normal policy)",
+        0,
+        98,
+        read_only=True,
+    ),
 ]
 CONFIG_KEYS = {f for f in TrackerConfig.__dataclass_fields__}
 
@@ -55,6 +64,9 @@ class TrackerNode(Node):
         self.create_subscription(CameraInfo, "camera/camera_info", self._on_info, qos)
         self.camera_info: CameraInfo | None = None
         self.frames = 0
+        problem = set_fifo_priority(int(self.p["sched_priority"]))
+        if problem:
+            self.get_logger().warn(f"sched_priority: {problem}")
 
     def _on_change(self, changed: dict[str, Any]) -> str | None:
         cfg = {k: v for k, v in changed.items() if k in CONFIG_KEYS}
