@@ -9,7 +9,7 @@ controller:
     theorem: 2               # 1: eqs. (27)-(28); 2: + LuGre compensation, eqs. (32)-(33)
     vision_delay_s: 0.030    # lockstep: a frame is used 30 ms after capture (20 ms camera + tracking)
     sync_timeout_s: 2.0
-    sched_priority: 25       # SCHED_FIFO priority of the controller's threads (0 = normal policy), below the sim's 30
+    sched_priority: 25       # realtime clock: SCHED_FIFO priority of the controller's threads (0 = normal policy), below the sim's 30
     K_d: [20.0, 1.65]        # Table I (joint 2 at 4.0 rang at 10-20 Hz on the encoder counts and chattered the contact)
     alpha: 8.0               # Table I: 5.0; the estimated camera's 10-30 % velocity error leaves a lag ~ speed / alpha
     beta: 2.0                # Table I: 0.1; more normal damping on the stiff wall (4.0 is unstable at touchdown)

@@ -7,7 +7,7 @@ sim:
     max_duration_s: 0.0           # stop stepping after this sim time (0 = run forever)
     initial_q: [-2.0866, 2.3787]  # [rad] tip in free space at (u, v) = (230, 100) px
     publish_ground_truth: true    # /sim/ground_truth, for tests and reports only
-    sched_priority: 30            # SCHED_FIFO priority of the sim's threads [0 = normal policy, 98]:
+    sched_priority: 30            # realtime clock: SCHED_FIFO priority of the sim's threads [0 = normal, 98]:
                                   # on 2 cores the realtime graph otherwise misses most 1 ms deadlines
 
     lockstep:

@@ -93,7 +93,7 @@ PARAMS = [
     P(
         "sched_priority",
         0,
-        "SCHED_FIFO priority of the controller's threads (0 = normal policy)",
+        "realtime clock: SCHED_FIFO priority of the controller's threads (0 = normal policy)",
         0,
         98,
         read_only=True,
@@ -147,7 +147,8 @@ class ControllerNode(Node):
         self.lateness: list[float] = []
         if self.lockstep:
             self.create_timer(0.005, self._try_step)  # enforces sync_timeout_s
-        problem = set_fifo_priority(int(self.p["sched_priority"]))
+        # realtime only: in lockstep a FIFO controller gains nothing and starves the recorder
+        problem = None if self.lockstep else set_fifo_priority(int(self.p["sched_priority"]))
         if problem:
             self.get_logger().warn(f"sched_priority: {problem}")
         self.get_logger().info(

@@ -90,7 +90,7 @@ PARAMS = [
     P(
         "sched_priority",
         0,
-        "SCHED_FIFO priority of the sim's threads (0 = normal policy)",
+        "realtime clock: SCHED_FIFO priority of the sim's threads (0 = normal policy)",
         0,
         98,
         read_only=True,
@@ -98,7 +98,7 @@ PARAMS = [
     P(
         "camera.render_priority",
         0,
-        "SCHED_FIFO priority of the renderer process (0 = normal policy)",
+        "realtime clock: SCHED_FIFO priority of the renderer process (0 = normal policy)",
         0,
         98,
         read_only=True,
@@ -170,10 +170,11 @@ class SimNode(Node):
         self._gt.header.frame_id = "base"
 
         self._renderer = ProcessRenderer(self._station_cfg) if self.p["camera.enabled"] else None
-        problem = set_fifo_priority(int(self.p["sched_priority"]))
+        # realtime only: in lockstep a FIFO sim gains nothing and starves the recorder
+        problem = None if self.lockstep else set_fifo_priority(int(self.p["sched_priority"]))
         if problem:
             self.get_logger().warn(f"sched_priority: {problem}")
-        if self._renderer is not None:  # its GL threads start later: they inherit the policy
+        if self._renderer is not None and not self.lockstep:  # its GL threads inherit it
             problem = set_fifo_priority(
                 int(self.p["camera.render_priority"]), self._renderer.pid, reset_on_fork=False
             )

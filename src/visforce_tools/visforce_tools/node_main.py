@@ -3,13 +3,33 @@
 from __future__ import annotations
 
 import os
+import signal
 import sys
+import threading
+import time
 import traceback
 from collections.abc import Callable
 
 import rclpy
+from rclpy.duration import Duration
 from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
+from rclpy.qos import ReliabilityPolicy
+from rclpy.signals import SignalHandlerOptions
+
+_STOP = threading.Event()  # set by the first SIGINT/SIGTERM
+FLUSH_TIMEOUT_S = 1.5  # [s] within `visforce launch`'s 2 s between SIGINT and SIGTERM
+
+
+def _request_stop(signum: int, _frame: object) -> None:
+    if _STOP.is_set():  # a second signal: stop now
+        raise KeyboardInterrupt
+    _STOP.set()
+
+
+def stop_requested() -> bool:
+    """True once SIGINT/SIGTERM asked this node to stop (its loop then ends, see run_node)."""
+    return _STOP.is_set()
 
 
 def make_executor() -> Executor:
@@ -29,8 +49,30 @@ def make_executor() -> Executor:
 
 
 def executor_alive(executor: Executor) -> bool:
-    """False once SIGINT/SIGTERM (rclpy's handlers) or rclpy.shutdown stopped the executor."""
-    return executor.context.ok() and not getattr(executor, "_is_shutdown", False)
+    """False once SIGINT/SIGTERM asked the node to stop, or rclpy.shutdown stopped it."""
+    return (
+        not _STOP.is_set()
+        and executor.context.ok()
+        and not getattr(executor, "_is_shutdown", False)
+    )
+
+
+def flush_publishers(node: Node, timeout_s: float = FLUSH_TIMEOUT_S) -> list[str]:
+    """Wait until every reliable subscriber acknowledged what ``node`` published (so a
+    recorder that lags behind loses nothing when the node exits). Returns the topics that
+    were not acknowledged within ``timeout_s`` in all."""
+    deadline = time.monotonic() + timeout_s
+    late = []
+    for pub in list(node.publishers):
+        if pub.qos_profile.reliability != ReliabilityPolicy.RELIABLE:
+            continue
+        left = max(0.0, deadline - time.monotonic())
+        try:
+            if not pub.wait_for_all_acked(Duration(nanoseconds=int(left * 1e9))):
+                late.append(pub.topic_name)
+        except Exception:  # a publisher already gone: nothing to wait for
+            continue
+    return late
 
 
 def spin(executor: Executor) -> None:
@@ -45,14 +87,20 @@ def run_node(factory: Callable[[], Node], args: list[str] | None = None) -> int:
     """Create the node from ``factory`` and spin it until SIGINT/SIGTERM. Returns exit code.
 
     ``args`` defaults to ``sys.argv`` so that ``--ros-args -p x:=1 -r a:=b`` work as with any
-    ROS 2 node. rclpy's own handlers treat SIGTERM like SIGINT: both shut the executor down,
-    so a launcher's TERM ends the node cleanly. A node with its own loop (``node.spin``) must
-    stop when :func:`executor_alive` turns false.
+    ROS 2 node. SIGINT and SIGTERM end the spin loop (a second one interrupts at once); the
+    node then waits up to ``FLUSH_TIMEOUT_S`` for its reliable subscribers to acknowledge what
+    it published (:func:`flush_publishers`), so that a shutdown of the whole graph loses no
+    message on its way to the recorder, and only then is destroyed. A node with its own loop
+    (``node.spin``) must stop when :func:`executor_alive` turns false.
     """
     # Threads (executor, render, deadline loops) hand the GIL over within 0.2 ms rather than
     # the default 5 ms, which would make a 1 kHz loop miss its deadlines.
     sys.setswitchinterval(2e-4)
-    rclpy.init(args=sys.argv if args is None else args)
+    rclpy.init(
+        args=sys.argv if args is None else args, signal_handler_options=SignalHandlerOptions.NO
+    )
+    signal.signal(signal.SIGINT, _request_stop)
+    signal.signal(signal.SIGTERM, _request_stop)
     node = None
     code = 0
     try:
@@ -64,6 +112,14 @@ def run_node(factory: Callable[[], Node], args: list[str] | None = None) -> int:
             own_loop(executor)
         else:
             spin(executor)
+        if node.context.ok():
+            late = flush_publishers(node)
+            if late:
+                print(
+                    f"[{node.get_name()}] not acknowledged within {FLUSH_TIMEOUT_S} s at exit: "
+                    f"{', '.join(late)}",
+                    file=sys.stderr,
+                )
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except Exception as exc:  # a node that dies says why, and exits non-zero

@@ -31,10 +31,11 @@ from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from visforce_tools import bagio, msgutil
-from visforce_tools.node_main import executor_alive, run_node
+from visforce_tools.node_main import FLUSH_TIMEOUT_S, executor_alive, run_node, stop_requested
 from visforce_tools.params import P, declare
 
 GRAPH_POLL_S = 0.5
+TAIL_QUIET_S = 0.3  # [s] after a stop request: recording ends this long after the last message
 SUBSCRIPTION_DEPTH = 5000  # keep-last queue per subscription: rides out stalls of seconds
 LARGE_TYPES = {"sensor_msgs/msg/Image", "sensor_msgs/msg/CompressedImage",
                "sensor_msgs/msg/PointCloud2"}  # fmt: skip
@@ -225,6 +226,21 @@ class Recorder(Node):
             self.writer.tick()
             if max_duration > 0 and now - self._start >= max_duration:
                 self.done = True
+        if stop_requested() and executor.context.ok():
+            self._record_the_tail(executor)
+
+    def _record_the_tail(self, executor: SingleThreadedExecutor) -> None:
+        """After SIGINT/SIGTERM the publishers flush what they sent (node_main): keep
+        recording until nothing arrived for TAIL_QUIET_S (at most FLUSH_TIMEOUT_S + 0.3 s,
+        inside `visforce launch`'s 2 s between SIGINT and SIGTERM)."""
+        end = time.monotonic() + FLUSH_TIMEOUT_S + 0.3
+        count = sum(self.writer.message_counts.values())
+        quiet_since = time.monotonic()
+        while time.monotonic() < end and time.monotonic() - quiet_since < TAIL_QUIET_S:
+            executor.spin_once(timeout_sec=0.05)
+            now_count = sum(self.writer.message_counts.values())
+            if now_count != count:
+                count, quiet_since = now_count, time.monotonic()
 
     def close(self) -> None:
         """Finalize the bag and print the per-topic counts (once)."""
