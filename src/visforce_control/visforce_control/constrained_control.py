@@ -438,7 +438,7 @@ class VisualForceController:
 
     def _law(self, t: float, q: np.ndarray, qd: np.ndarray, lam: float, des: Desired) -> Output:
         # Scalar arithmetic on the 2x2 quantities: a numpy call costs ~1 us, and the law made
-        # about a hundred of them per step (controller_bench: 0.16-0.22 ms -> see README).
+        # about a hundred of them per step (controller_bench: 0.16-0.22 ms then, 31-49 us now).
         c, m = self.cfg, self.model
         dt = c.dt
         n0, n1 = float(self._n[0]), float(self._n[1])
