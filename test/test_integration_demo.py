@@ -39,10 +39,12 @@ def test_short_lockstep_task_tracks_force_and_image(ros, root, tmp_path) -> None
 
     assert wait_for(finished, 200.0, 0.0), "".join(out[-30:])
     assert launch.poll() is None, "the graph died:\n" + "".join(out[-30:])
-    wait_for(lambda: False, 1.0)  # the last messages reach the recorder
+    # SIGINT right away: each node flushes its reliable publishers before it exits, and the
+    # recorder records the tail, so no step of the run may be missing from the bag
     assert ros.stop(launch, signal.SIGINT, timeout=15.0) == 0, "".join(out[-30:])
     s = load_run(bag)
-    assert s["t"][-1] >= 3.0 and len(s["t"]) >= 2900, "every step recorded"
+    steps = np.round(s["t"] * 1000).astype(int)
+    assert steps.tolist() == list(range(3101)), f"{len(steps)} of 3101 steps recorded"
     m = run_metrics(s)  # free motion ends where the constrained phases begin (1.6 s)
     print(
         {

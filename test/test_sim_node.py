@@ -176,3 +176,27 @@ def test_reset_service_returns_to_initial_state(ros, root) -> None:
     assert fresh, "after a reset the sim publishes state 0 again"
     assert tuple(fresh[0].position) == tuple(first.position)
     assert proc.poll() is None
+
+
+@pytest.mark.node
+@pytest.mark.timeout(90)
+def test_lockstep_start_waits_for_the_listed_topics(ros, root) -> None:
+    # a recorder-like subscriber on /sim/ground_truth must see the run from state 0
+    node = ros.node("wait_topics_test")
+    ctl = ScriptedController(node, lambda k, js: [0.0, 0.0], steps=50)
+    proc = _start_sim(
+        ros,
+        root,
+        "camera.enabled:=false",
+        "lockstep.wait_for_topics:=/sim/ground_truth=1,bad_entry",
+    )
+    assert not wait_for(
+        lambda: ctl.states, 2.0
+    ), "the sim started before /sim/ground_truth had a subscriber"
+    gt = Collector(node, ConstrainedGroundTruth, "/sim/ground_truth", RELIABLE)
+    _wait_done(ros, ctl, proc)
+    msgs = gt.wait(51, 5.0)
+    assert [_stamp_ns(m) // 1_000_000 for m in msgs[:51]] == list(range(51))
+    ros.stop(proc)
+    out = proc.stdout.read()
+    assert "lockstep.wait_for_topics: 'bad_entry' is not '/topic=N'; ignored" in out, out[-2000:]

@@ -60,3 +60,5 @@ launch:
     - {name: seed, value: $(var seed)}
     - {name: lockstep.wait_for_subscribers, value: 2}
     - {name: lockstep.wait_for_image_subscribers, value: 2}
+    # the recorder (and designer, controller) on every topic published from the first step
+    - {name: lockstep.wait_for_topics, value: "/clock=2,/sim/ground_truth=1,/jr3/wrench=2,/camera/camera_info=3,/tracker/features=3,/trajectory/desired=2,/controller/state=1,/joint_effort_cmd=2"}

@@ -88,6 +88,13 @@ PARAMS = [
         100,
     ),
     P(
+        "lockstep.wait_for_topics",
+        "",
+        "and these topics this many subscribers: 'topic=N,topic=N' (e.g. a recorder's, "
+        "on the topics other nodes publish from the first step)",
+        read_only=True,
+    ),
+    P(
         "sched_priority",
         0,
         "realtime clock: SCHED_FIFO priority of the sim's threads (0 = normal policy)",
@@ -143,6 +150,7 @@ class SimNode(Node):
         super().__init__("sim")
         self.p = declare(self, PARAMS, self._on_param_change)
         self.lockstep = self.p["clock_mode"] == "lockstep"
+        self._wait_topics = self._parse_wait_topics(self.p["lockstep.wait_for_topics"])
         self._make_station()
 
         # 1 s of history: a sample lost in transport (large images share the wire) is
@@ -384,11 +392,28 @@ class SimNode(Node):
     def _safe_tau(self) -> np.ndarray:
         return self.watchdog.safe_torque(self._true_qdot())
 
+    def _parse_wait_topics(self, text: str) -> list[tuple[str, int]]:
+        """'topic=N,topic=N' -> [(topic, N)]; a malformed entry is logged and skipped."""
+        out = []
+        for entry in (e.strip() for e in text.split(",")):
+            if not entry:
+                continue
+            topic, _, count = entry.rpartition("=")
+            if not topic.startswith("/") or not count.isdigit():
+                self.get_logger().error(
+                    f"lockstep.wait_for_topics: '{entry}' is not '/topic=N'; ignored"
+                )
+                continue
+            out.append((topic, int(count)))
+        return out
+
     def _lockstep_start(self) -> bool:
         """Before the first answer: publish state 0 once the graph is connected.
 
-        Waits until /joint_states has ``lockstep.wait_for_subscribers`` subscribers and
-        /joint_effort_cmd a publisher, then 0.2 s more so that both directions are matched,
+        Waits until /joint_states has ``lockstep.wait_for_subscribers`` subscribers,
+        /joint_effort_cmd a publisher, the image ``lockstep.wait_for_image_subscribers`` and
+        each of ``lockstep.wait_for_topics`` its count, then 0.2 s more so that both
+        directions are matched,
         and re-sends state 0 every second while nobody answers it. Returns True when
         ``lockstep.start_timeout_s`` passed without an answer: then the sim steps alone.
         """
@@ -400,6 +425,7 @@ class SimNode(Node):
                 and self._sub_cmd.get_publisher_count() > 0
                 and self.pub_img.get_subscription_count()
                 >= self.p["lockstep.wait_for_image_subscribers"]
+                and all(self.count_subscribers(t) >= n for t, n in self._wait_topics)
             )
             if ready and self._graph_ready_at is None:
                 self._graph_ready_at = now
