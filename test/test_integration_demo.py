@@ -42,9 +42,10 @@ def test_short_lockstep_task_tracks_force_and_image(ros, root, tmp_path) -> None
     # SIGINT right away: each node flushes its reliable publishers before it exits, and the
     # recorder records the tail, so no step of the run may be missing from the bag
     assert ros.stop(launch, signal.SIGINT, timeout=15.0) == 0, "".join(out[-30:])
+    rest = launch.stdout.read()
     s = load_run(bag)
     steps = np.round(s["t"] * 1000).astype(int)
-    assert steps.tolist() == list(range(3101)), f"{len(steps)} of 3101 steps recorded"
+    assert steps.tolist() == list(range(3101)), f"{len(steps)} of 3101 steps recorded:\n{rest}"
     m = run_metrics(s)  # free motion ends where the constrained phases begin (1.6 s)
     print(
         {

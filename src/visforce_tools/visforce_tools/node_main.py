@@ -18,6 +18,7 @@ from rclpy.qos import ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
 
 _STOP = threading.Event()  # set by the first SIGINT/SIGTERM
+DRAIN_S = 0.2  # [s] after a stop request: callbacks still served (inputs already received)
 FLUSH_TIMEOUT_S = 1.5  # [s] within `visforce launch`'s 2 s between SIGINT and SIGTERM
 
 
@@ -87,11 +88,12 @@ def run_node(factory: Callable[[], Node], args: list[str] | None = None) -> int:
     """Create the node from ``factory`` and spin it until SIGINT/SIGTERM. Returns exit code.
 
     ``args`` defaults to ``sys.argv`` so that ``--ros-args -p x:=1 -r a:=b`` work as with any
-    ROS 2 node. SIGINT and SIGTERM end the spin loop (a second one interrupts at once); the
-    node then waits up to ``FLUSH_TIMEOUT_S`` for its reliable subscribers to acknowledge what
-    it published (:func:`flush_publishers`), so that a shutdown of the whole graph loses no
-    message on its way to the recorder, and only then is destroyed. A node with its own loop
-    (``node.spin``) must stop when :func:`executor_alive` turns false.
+    ROS 2 node. SIGINT and SIGTERM end the spin loop (a second one interrupts at once). The
+    node then serves callbacks for ``DRAIN_S`` more (what already arrived is answered), waits
+    up to ``FLUSH_TIMEOUT_S`` for its reliable subscribers to acknowledge what it published
+    (:func:`flush_publishers`), so that a shutdown of the whole graph loses no message on its
+    way to the recorder, and only then is destroyed. A node with its own loop (``node.spin``)
+    must stop when :func:`executor_alive` turns false.
     """
     # Threads (executor, render, deadline loops) hand the GIL over within 0.2 ms rather than
     # the default 5 ms, which would make a 1 kHz loop miss its deadlines.
@@ -113,6 +115,10 @@ def run_node(factory: Callable[[], Node], args: list[str] | None = None) -> int:
         else:
             spin(executor)
         if node.context.ok():
+            if _STOP.is_set():  # answer what already arrived (e.g. the last state of a run)
+                end = time.monotonic() + DRAIN_S
+                while time.monotonic() < end:
+                    executor.spin_once(timeout_sec=0.02)
             late = flush_publishers(node)
             if late:
                 print(

@@ -35,7 +35,7 @@ from visforce_tools.node_main import FLUSH_TIMEOUT_S, executor_alive, run_node, 
 from visforce_tools.params import P, declare
 
 GRAPH_POLL_S = 0.5
-TAIL_QUIET_S = 0.3  # [s] after a stop request: recording ends this long after the last message
+TAIL_QUIET_S = 0.5  # [s] after a stop request: recording ends this long after the last message
 SUBSCRIPTION_DEPTH = 5000  # keep-last queue per subscription: rides out stalls of seconds
 LARGE_TYPES = {"sensor_msgs/msg/Image", "sensor_msgs/msg/CompressedImage",
                "sensor_msgs/msg/PointCloud2"}  # fmt: skip
@@ -231,9 +231,9 @@ class Recorder(Node):
 
     def _record_the_tail(self, executor: SingleThreadedExecutor) -> None:
         """After SIGINT/SIGTERM the publishers flush what they sent (node_main): keep
-        recording until nothing arrived for TAIL_QUIET_S (at most FLUSH_TIMEOUT_S + 0.3 s,
+        recording until nothing arrived for TAIL_QUIET_S (at most FLUSH_TIMEOUT_S + 0.4 s,
         inside `visforce launch`'s 2 s between SIGINT and SIGTERM)."""
-        end = time.monotonic() + FLUSH_TIMEOUT_S + 0.3
+        end = time.monotonic() + FLUSH_TIMEOUT_S + 0.4
         count = sum(self.writer.message_counts.values())
         quiet_since = time.monotonic()
         while time.monotonic() < end and time.monotonic() - quiet_since < TAIL_QUIET_S:
