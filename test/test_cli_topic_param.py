@@ -390,3 +390,41 @@ def test_topic_pub(ros):
     assert [m.data for m in got.wait(1, 10.0)] == ["hi"]
     code, _, err = finish(bad)
     assert code == 1 and "unknown field 'dta'" in err and "available fields: data" in err, err
+
+
+@pytest.mark.node
+@pytest.mark.timeout(30)
+def test_integer_given_for_a_float_parameter_is_taken_as_float(ros) -> None:
+    from rclpy.parameter import Parameter
+
+    from visforce_tools.params import P, declare
+
+    node = ros.node(
+        "coerce_test",
+        parameter_overrides=[
+            Parameter("duration_s", Parameter.Type.INTEGER, 6),
+            Parameter("gains", Parameter.Type.INTEGER_ARRAY, [20, 4]),
+            Parameter("count", Parameter.Type.INTEGER, 3),
+        ],
+    )
+    values = declare(
+        node,
+        [
+            P("duration_s", 1.0, "a float", 0.0, 100.0),
+            P("gains", [1.0, 1.0], "a float array", 0.0, 100.0, length=2),
+            P("count", 1, "an integer", 0, 10),
+        ],
+    )
+    assert values == {"duration_s": 6.0, "gains": [20.0, 4.0], "count": 3}
+    assert isinstance(values["duration_s"], float) and isinstance(values["count"], int)
+    assert node.get_parameter("duration_s").type_ == Parameter.Type.DOUBLE
+    from rclpy.exceptions import InvalidParameterValueException
+
+    with pytest.raises(InvalidParameterValueException, match="duration_s"):  # range still holds
+        declare(
+            ros.node(
+                "coerce_range_test",
+                parameter_overrides=[Parameter("duration_s", Parameter.Type.INTEGER, 500)],
+            ),
+            [P("duration_s", 1.0, "a float", 0.0, 100.0)],
+        )

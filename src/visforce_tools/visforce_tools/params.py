@@ -73,6 +73,25 @@ class P:
         return None
 
 
+def _integers_as_floats(overrides: dict, name: str, default: Any) -> None:
+    """``-p x:=6`` for a float parameter (or ``[20, 4]`` for a float array) arrives as an
+    integer; rclpy would refuse the node's start. Give it the declared float type."""
+    given = overrides.get(name)
+    if given is None:
+        return
+    if isinstance(default, float) and given.type_ == Parameter.Type.INTEGER:
+        overrides[name] = Parameter(name, Parameter.Type.DOUBLE, float(given.value))
+    elif (
+        isinstance(default, list)
+        and default
+        and all(isinstance(x, float) for x in default)
+        and given.type_ == Parameter.Type.INTEGER_ARRAY
+    ):
+        overrides[name] = Parameter(
+            name, Parameter.Type.DOUBLE_ARRAY, [float(x) for x in given.value]
+        )
+
+
 def declare(
     node: Node,
     specs: Sequence[P],
@@ -87,8 +106,10 @@ def declare(
     """
     by_name = {s.name: s for s in specs}
     values: dict[str, Any] = {}
+    overrides = getattr(node, "_parameter_overrides", {})  # from -p / --params-file
     for s in specs:
         default = list(s.default) if isinstance(s.default, tuple) else s.default
+        _integers_as_floats(overrides, s.name, default)
         value = node.declare_parameter(s.name, default, s.descriptor()).value
         if isinstance(value, list | tuple) or hasattr(value, "tolist"):
             value = list(value)
