@@ -168,6 +168,9 @@ def test_round_trip_byte_for_byte(ros: RosTestEnv, tmp_path: Path) -> None:
     # play it back into fresh subscribers
     for p in pubs.values():
         node.destroy_publisher(p)
+    # the recording-phase writers must be gone before the sink subscribes: a transient-local
+    # sink would otherwise also get the old /latched writer's sample (a duplicate)
+    assert wait_for(lambda: all(node.count_publishers(t) == 0 for t in pubs), 10.0)
     sink = ros.node("bag_sink")
     got = {
         t: RawCollector(sink, types[t], t, LATCHED if t == "/latched" else RELIABLE) for t in pubs
