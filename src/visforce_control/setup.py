@@ -40,6 +40,7 @@ setup(
             "compare = visforce_control.compare:main",
             "demo = visforce_control.demo:main",
             "controller_bench = visforce_control.bench:main",
+            "servo_bench = visforce_control.servo.bench:main",
         ],
     },
 )
