@@ -71,6 +71,7 @@ import numpy as np
 
 from visforce_control.planar import ArmCameraModel
 from visforce_control.regressor import BaseRegressor
+from visforce_control.trajectory import PHASE_CONSTRAINED as TRAJECTORY_CONSTRAINED
 from visforce_sim.sensors import Butterworth2
 
 PHASE_INIT, PHASE_FREE, PHASE_CONTACT, PHASE_CONSTRAINED, PHASE_HOLD, PHASE_STOP = range(6)
@@ -188,6 +189,19 @@ class Desired:
     lambda_d_dot: float = 0.0
     constrained: bool = False
     active: bool = True  # False: no task (designer idle) -> hold where we are
+
+    @classmethod
+    def from_sample(cls, s: object) -> Desired:
+        """From a :class:`visforce_control.trajectory.Sample` (or a VisualForceTrajectory
+        message: the same fields and phase constants)."""
+        return cls(
+            np.array(s.x_sd, float),
+            np.array(s.x_sd_dot, float),
+            np.array(s.x_sd_ddot, float),
+            float(s.lambda_d),
+            float(s.lambda_d_dot),
+            s.phase == TRAJECTORY_CONSTRAINED,
+        )
 
 
 @dataclass

@@ -313,14 +313,7 @@ class ControllerNode(Node):
             )
             if not self.lockstep:  # the latest sample, carried to this state's time
                 s = extrapolate(s, t - _ns(traj.header.stamp) / NS)
-            des = Desired(
-                np.array(s.x_sd),
-                np.array(s.x_sd_dot),
-                np.array(s.x_sd_ddot),
-                s.lambda_d,
-                s.lambda_d_dot,
-                s.phase == VisualForceTrajectory.PHASE_CONSTRAINED,
-            )
+            des = Desired.from_sample(s)
         out = self.ctrl.step(t, np.asarray(js.position, float), force, des)
         cmd = self._cmd
         cmd.header.stamp = js.header.stamp

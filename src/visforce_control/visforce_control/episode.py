@@ -137,18 +137,7 @@ def run_episode(ec: EpisodeConfig, progress=None) -> tuple[dict, dict]:
             ctrl.vision(kc * dt, uv)
             if traj is None:  # the designer's task clock starts at the first measurement
                 traj = task.bind(tuple(uv)) if task.starts_at_current else task.bind()
-        if traj is None:
-            des = None
-        else:
-            s = traj.sample(t_task)
-            des = Desired(
-                np.array(s.x_sd),
-                np.array(s.x_sd_dot),
-                np.array(s.x_sd_ddot),
-                s.lambda_d,
-                s.lambda_d_dot,
-                s.phase == PHASE_CONSTRAINED,
-            )
+        des = None if traj is None else Desired.from_sample(traj.sample(t_task))
         out = ctrl.step(t, q, f, des)
         if traj is not None and out.phase != PHASE_HOLD:
             t_task += dt
