@@ -114,9 +114,12 @@ class ControllerNode(Node):
         self.lockstep = self.p["clock_mode"] == "lockstep"
         self.ctrl = VisualForceController(self._config())
         reliable = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
-        self.pub_cmd = self.create_publisher(JointEffortCommand, "joint_effort_cmd", reliable)
+        # publishers keep 1 s of 1 kHz history (as the sim's): a subscriber that stalls (a
+        # starved recorder) gets every message late rather than losing the overwritten ones
+        history = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
+        self.pub_cmd = self.create_publisher(JointEffortCommand, "joint_effort_cmd", history)
         self.pub_state = self.create_publisher(
-            VisualForceControllerState, "controller/state", reliable
+            VisualForceControllerState, "controller/state", history
         )
         self.create_subscription(JointState, "joint_states", self._on_state, reliable)
         self.create_subscription(WrenchStamped, "jr3/wrench", self._on_wrench, reliable)

@@ -132,7 +132,7 @@ class DesignerNode(Node):
         self._finished = False
         self.ticks = 0
 
-        reliable = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
+        reliable = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)  # 1 s at 1 kHz
         self.pub = self.create_publisher(VisualForceTrajectory, "/trajectory/desired", reliable)
         self.create_subscription(
             ImageFeatures, "/tracker/features", self._on_features, QoSProfile(depth=10)
