@@ -14,6 +14,8 @@ sim:
       command_timeout_s: 2.0      # [s wall] wait for the command answering a state; then safe torque
                                   # (generous: a loaded machine must not change a lockstep run)
       start_timeout_s: 10.0       # [s wall] wait this long for a controller before stepping alone
+      wait_for_topics: ""         # and these subscriber counts before step 0: "/topic=N,/topic=N"
+                                  # (paper_demo.launch.yaml lists the recorder's topics)
     realtime:
       command_timeout_s: 0.005    # [s] no fresh command for this long -> safe torque (5 ms)
 
