@@ -47,7 +47,7 @@ from visforce_control.constrained_control import (
     Desired,
     VisualForceController,
 )
-from visforce_control.trajectory import Sample, extrapolate
+from visforce_control.trajectory import extrapolate, sample_of
 from visforce_msgs.msg import (
     ImageFeatures,
     JointEffortCommand,
@@ -306,17 +306,11 @@ class ControllerNode(Node):
         t = _ns(js.header.stamp) / NS
         des = None
         if traj is not None and traj.phase != VisualForceTrajectory.PHASE_IDLE:
-            s = Sample(
-                traj.phase,
-                tuple(traj.x_sd),
-                tuple(traj.x_sd_dot),
-                tuple(traj.x_sd_ddot),
-                float(traj.lambda_d),
-                float(traj.lambda_d_dot),
-            )
-            if not self.lockstep:  # the latest sample, carried to this state's time
-                s = extrapolate(s, t - _ns(traj.header.stamp) / NS)
-            des = Desired.from_sample(s)
+            if self.lockstep:  # the sample of this very step
+                des = Desired.from_sample(traj)
+            else:  # the latest sample, carried to this state's time
+                s = extrapolate(sample_of(traj), t - _ns(traj.header.stamp) / NS)
+                des = Desired.from_sample(s)
         out = self.ctrl.step(t, np.asarray(js.position, float), force, des)
         cmd = self._cmd
         cmd.header.stamp = js.header.stamp

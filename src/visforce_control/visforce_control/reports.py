@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from visforce_control.metrics import constrained_metrics
-from visforce_control.trajectory import Sample, extrapolate
+from visforce_control.trajectory import extrapolate, sample_of
 
 TOPICS = ("/sim/ground_truth", "/trajectory/desired", "/controller/state")
 
@@ -67,12 +67,11 @@ def load_run(bag: str | Path) -> dict[str, np.ndarray]:
     # as the realtime controller does; in lockstep every step has its own sample, dt = 0)
     ref = [
         extrapolate(
-            Sample(x.phase, tuple(x.x_sd), tuple(x.x_sd_dot), tuple(x.x_sd_ddot), x.lambda_d,
-                   x.lambda_d_dot),
+            sample_of(x),
             (stamps[i] - (x.header.stamp.sec * 10**9 + x.header.stamp.nanosec)) * 1e-9,
         )
         for i, x in zip(ok, tr, strict=True)
-    ]  # fmt: skip
+    ]
     return {
         "t": np.array([stamps[i] for i in ok]) * 1e-9,
         "t_task": np.array([x.t_task for x in tr]),

@@ -186,6 +186,18 @@ def idle_sample(point: Sequence[float] | None = None) -> Sample:
     return Sample(PHASE_IDLE, (u, v), (0.0, 0.0), (0.0, 0.0), 0.0, 0.0, -1)
 
 
+def sample_of(m: Any) -> Sample:
+    """A :class:`Sample` from anything with its fields (a VisualForceTrajectory message)."""
+    return Sample(
+        int(m.phase),
+        tuple(m.x_sd),
+        tuple(m.x_sd_dot),
+        tuple(m.x_sd_ddot),
+        float(m.lambda_d),
+        float(m.lambda_d_dot),
+    )
+
+
 MAX_HOLD_S = 0.05  # extrapolate() never reaches further than this past a sample
 
 
