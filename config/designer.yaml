@@ -12,6 +12,10 @@ designer:
                            # the realtime controller carries the latest sample to each 1 kHz
                            # state (second-order hold): 250 Hz leaves 2 cores CPU for the loop
     frame_id: camera_optical  # header.frame_id of the samples
+    start_delay_s: 0.031   # [s] sim time: a task waiting for its first tracked position starts
+                           # at that frame's capture + this (the controller's vision_delay_s +
+                           # one step: the frame has surely arrived), so a lockstep run starts
+                           # on the same step every time [0, 1]
     # Limits every task is validated against (tunable live; apply to the next load):
     limits.l1: 0.4              # [m] nominal link 1 length [0.01, 10]
     limits.l2: 0.3              # [m] nominal link 2 length [0.01, 10]

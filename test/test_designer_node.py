@@ -1,6 +1,6 @@
 """Node tests of the trajectory designer: one sample per /clock tick with its stamp, the task
-clock starting on the first tracked position, HOLD freezing it, the load_task service, and a
-bad task file at start (the installed console script)."""
+clock starting at the first tracked frame's capture stamp + start_delay_s, HOLD freezing it,
+the load_task service, and a bad task file at start (the installed console script)."""
 
 from __future__ import annotations
 
@@ -100,10 +100,14 @@ def test_one_sample_per_clock_tick_start_on_features_and_hold(ros) -> None:
 
     lost = ImageFeatures(status=ImageFeatures.LOST)
     features.publish(lost)
-    features.publish(ImageFeatures(status=ImageFeatures.TRACKING, ids=[0], u=[230.0], v=[100.0]))
+    tracked = ImageFeatures(status=ImageFeatures.TRACKING, ids=[0], u=[230.0], v=[100.0])
+    tracked.header.stamp.nanosec = 3_000_000  # captured at 3 ms: t_task = 0 at 3 + 31 ms
+    features.publish(tracked)
     assert wait_for(lambda: designer.traj is not None, 5.0), "task did not start on features"
+    waiting = clock.tick(29)  # 5..33 ms: IDLE at the start point, whenever the frame arrived
+    assert all(m.phase == PT.PHASE_IDLE and tuple(m.x_sd) == (230.0, 100.0) for m in waiting)
     run = clock.tick(100)
-    assert [_ns(m.header.stamp) for m in run] == [k * 1_000_000 for k in range(5, 105)]
+    assert [_ns(m.header.stamp) for m in run] == [k * 1_000_000 for k in range(34, 134)]
     assert run[0].phase == PT.PHASE_FREE and run[0].t_task == 0.0
     assert tuple(run[0].x_sd) == (230.0, 100.0) and run[0].task_name == "paper_constrained"
     assert [round(m.t_task * 1e3, 9) for m in run] == list(range(100))
@@ -115,7 +119,7 @@ def test_one_sample_per_clock_tick_start_on_features_and_hold(ros) -> None:
     held = clock.tick(30)
     assert {m.t_task for m in held} == {run[-1].t_task}
     assert all(tuple(m.x_sd) == tuple(held[0].x_sd) and tuple(m.x_sd_dot) == (0, 0) for m in held)
-    assert [_ns(m.header.stamp) for m in held] == [k * 1_000_000 for k in range(105, 135)]
+    assert [_ns(m.header.stamp) for m in held] == [k * 1_000_000 for k in range(134, 164)]
     state.publish(Bool(data=False))
     assert wait_for(lambda: not designer.hold, 5.0)
     resumed = clock.tick(10)
@@ -123,7 +127,7 @@ def test_one_sample_per_clock_tick_start_on_features_and_hold(ros) -> None:
     assert [round((m.t_task - t_held) * 1e3, 6) for m in resumed] == list(range(1, 11))
     assert resumed[0].x_sd_dot[1] > 0.0
     time.sleep(0.2)
-    assert len(samples) == 145, "exactly one sample per clock message"
+    assert len(samples) == 174, "exactly one sample per clock message"
 
 
 @pytest.mark.node
@@ -205,3 +209,24 @@ def test_bad_task_file_logs_file_and_field_stays_idle(ros, root, tmp_path) -> No
     assert ros.stop(proc) == 0
     out = proc.stdout.read()
     assert f"task_file {task_file}: task.segments[0].to: (700.0, 100.0) is outside" in out, out
+
+
+@pytest.mark.node
+@pytest.mark.timeout(60)
+def test_a_late_first_frame_starts_the_task_at_the_next_tick(ros) -> None:
+    node = ros.node("designer_late")
+    samples = Collector(node, PT, "/trajectory/desired", RELIABLE)
+    clock = FakeClock(node, samples)
+    features = node.create_publisher(ImageFeatures, "/tracker/features", QoSProfile(depth=10))
+    designer = _designer(ros, use_sim_time=True, start_delay_s=0.002)
+    assert wait_for(lambda: clock.pub.get_subscription_count() >= 1, 10.0)
+    assert wait_for(lambda: features.get_subscription_count() >= 1, 10.0)
+    assert wait_for(lambda: samples.sub.get_publisher_count() >= 1, 10.0)
+    clock.tick(10)  # 0..9 ms; the frame captured at 1 ms was due at 3 ms
+    tracked = ImageFeatures(status=ImageFeatures.TRACKING, ids=[0], u=[230.0], v=[100.0])
+    tracked.header.stamp.nanosec = 1_000_000
+    features.publish(tracked)
+    assert wait_for(lambda: designer.traj is not None, 5.0)
+    run = clock.tick(3)  # no jump along the path: t_task = 0 at the next tick
+    assert [m.phase for m in run] == [PT.PHASE_FREE] * 3
+    assert [round(m.t_task * 1e3, 9) for m in run] == [0, 1, 2]

@@ -22,12 +22,16 @@ difference (integer nanoseconds, so a lockstep run is deterministic). Otherwise 
 at ``rate_hz`` publishes samples stamped with the current time.
 
 Task clock. A task starts when its start point is known: for ``start: current`` that is the
-first TRACKING /tracker/features position; the first sample after the start has
-t_task = 0. Until then (and with no task) PHASE_IDLE samples are published at the idle point:
-where the last task's trajectory was, else the pending task's explicit start, else the last
-tracked position, else (0, 0). While /controller/hold is true (vision stale: the controller
-holds) the task time does not advance: x_sd and lambda_d stay where they stopped and their
-derivatives are published as zero; the trajectory resumes from there when the hold ends.
+first TRACKING /tracker/features position; the first sample after the start has t_task = 0.
+Until then (and with no task) PHASE_IDLE samples are published at the idle point: where the
+last task's trajectory was, else the pending task's explicit start, else the last tracked
+position, else (0, 0). With sim time, a task started by that first position has t_task = 0
+at the frame's capture stamp + ``start_delay_s`` (IDLE samples at the start point until
+then), so a lockstep run starts on the same step whatever the message timing; a frame that
+arrives later than that starts the task at the next tick. While /controller/hold is true
+(vision stale: the controller holds) the task time does not advance: x_sd and lambda_d stay
+where they stopped and their derivatives are published as zero; the trajectory resumes from
+there when the hold ends.
 After the last segment the end is held (same phase, zero velocity).
 
 LoadTask. ``yaml`` is validated against the ``limits.*`` parameters. Rejected: ok=false with
@@ -101,6 +105,14 @@ PARAMS = [
         read_only=True,
     ),
     P("frame_id", "camera_optical", "header.frame_id of the samples (the image frame)"),
+    P(
+        "start_delay_s",
+        0.031,
+        "sim time: a task waiting for its first tracked position starts this long after that "
+        "frame's capture (the controller's vision_delay_s + one step) [s]",
+        0.0,
+        1.0,
+    ),
     P("limits.l1", 0.4, "nominal link 1 length for the reach check [m]", 0.01, 10.0),
     P("limits.l2", 0.3, "nominal link 2 length for the reach check [m]", 0.01, 10.0),
     P("limits.reach_margin_m", 0.005, "margin inside the reachable annulus [m]", 0.0, 1.0),
@@ -125,6 +137,8 @@ class DesignerNode(Node):
         self._fresh = False  # the next tick is the task's first: t_task = 0
         self.hold = False
         self.position: tuple[float, float] | None = None  # last TRACKING tool-tip position
+        self._position_ns: int | None = None  # capture stamp of `position`
+        self._start_ns: int | None = None  # sim time: t_task = 0 at this stamp (see _try_start)
         self.idle_point: tuple[float, float] | None = None
         self.last_sample: Sample | None = None
         self._last_stamp_ns: int | None = None
@@ -215,9 +229,16 @@ class DesignerNode(Node):
             self.start_requested = True
             self._try_start()
 
-    def _try_start(self) -> str | None:
+    def _try_start(self, from_frame: bool = False) -> str | None:
         """Start the pending task if its start point is known. Returns an error message if
-        the task cannot run from there (it stays pending), else None."""
+        the task cannot run from there (it stays pending), else None.
+
+        ``from_frame``: started by the first tracked position. With sim time the task then
+        begins at that frame's capture stamp + ``start_delay_s``, not at whichever /clock tick
+        follows the message's arrival: the controller answers state k only once the frames
+        captured up to k - ``vision_delay_s`` have their features, so the sim publishes the
+        tick after that only when the frame has arrived. With ``start_delay_s`` =
+        ``vision_delay_s`` + one step every lockstep run starts on the same step."""
         task = self.pending
         if task is None or not self.start_requested:
             return None
@@ -234,6 +255,17 @@ class DesignerNode(Node):
         self.traj = traj
         self.t_ns = 0
         self._fresh = True
+        self._start_ns = None
+        if from_frame and self.sim_time and self._position_ns is not None:
+            start = self._position_ns + int(round(self.p["start_delay_s"] * 1e9))
+            if self._last_stamp_ns is not None and self._last_stamp_ns >= start:
+                late = (self._last_stamp_ns - start) * 1e-9
+                self.get_logger().warn(
+                    f"first tracked frame arrived {late:.3f} s after capture + start_delay_s; "
+                    "the task starts at the next tick"
+                )
+            else:
+                self._start_ns = start
         self._segment = -1
         self._finished = False
         u, v = traj.start
@@ -308,8 +340,9 @@ class DesignerNode(Node):
         if msg.status != ImageFeatures.TRACKING or len(msg.u) < 1 or len(msg.v) < 1:
             return
         self.position = (float(msg.u[0]), float(msg.v[0]))
+        self._position_ns = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
         if self.start_requested:
-            self._try_start()
+            self._try_start(from_frame=True)
 
     def _on_hold(self, msg: Bool) -> None:
         hold = bool(msg.data)
@@ -337,8 +370,13 @@ class DesignerNode(Node):
             dt = 0
         self._last_stamp_ns = stamp_ns
         traj = self.traj
+        if self._start_ns is not None and traj is not None:
+            if stamp_ns < self._start_ns:  # started by a frame: wait for its stamp + delay
+                traj = None
+            else:  # the first tick at or after the start stamp: t_task = 0
+                self._start_ns = None
         if traj is None:
-            sample = idle_sample(self._idle_point())
+            sample = idle_sample(self._idle_point() if self.traj is None else self.traj.start)
         else:
             if self._fresh:
                 self._fresh = False
@@ -352,7 +390,7 @@ class DesignerNode(Node):
         m = self._msg
         m.header.stamp = stamp
         m.phase = sample.phase
-        m.task_name = traj.task.name if traj is not None else ""
+        m.task_name = self.traj.task.name if self.traj is not None else ""
         m.t_task = self.t_ns * 1e-9 if traj is not None else 0.0
         m.x_sd = sample.x_sd
         m.x_sd_dot = sample.x_sd_dot
