@@ -15,7 +15,8 @@ from visforce_tools.testing import wait_for
 
 @pytest.mark.integration
 @pytest.mark.timeout(240)
-def test_short_lockstep_task_tracks_force_and_image(ros, root, tmp_path) -> None:
+@pytest.mark.parametrize("compose", ["true", "false"], ids=["one-process", "process-per-node"])
+def test_short_lockstep_task_tracks_force_and_image(ros, root, tmp_path, compose) -> None:
     bag = tmp_path / "bag"
     launch = ros.start(
         [
@@ -27,6 +28,7 @@ def test_short_lockstep_task_tracks_force_and_image(ros, root, tmp_path) -> None
             f"bag:={bag}",
             "duration:=3.1",
             f"task:={root / 'config/tasks/short_constrained.yaml'}",
+            f"compose:={compose}",
         ]
     )
     out: list[str] = []

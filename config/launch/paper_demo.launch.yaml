@@ -14,7 +14,50 @@ launch:
 - arg: {name: seed, default: "0", description: "sim noise seed"}
 - arg: {name: task, default: "", description: "task file (empty: the paper's task)"}
 - arg: {name: config, default: "$(find-pkg-share visforce_tools)/config", description: "parameter files"}
+- arg: {name: compose, default: "true", description: "recorder, designer, controller and sim in one process (visforce_tools container)"}
+# compose:=true (what `make demo` runs in lockstep): the four 1 kHz nodes are components of one
+# process; every message between them is delivered inside it (docs/ARCHITECTURE.md,
+# "Processes"). The tracker (and the sim's renderer) keep processes of their own.
 - node:
+    if: $(var compose)
+    pkg: visforce_tools
+    exec: container
+    name: station
+    output: screen
+    param:
+    - {from: $(var config)/designer.yaml}
+    - {from: $(var config)/controller.yaml}
+    - {from: $(var config)/sim.yaml}
+    - name: components
+      value:
+      - "visforce_tools::Recorder"
+      - "visforce_control::DesignerNode"
+      - "visforce_control::ControllerNode"
+      - "visforce_sim::SimNode"
+    - {name: recorder.all, value: true}
+    - {name: recorder.output, value: $(var bag)}
+    - {name: recorder.compression, value: lz4}
+    - {name: designer.sim_clock, value: $(var sim_time)}
+    - {name: designer.task_file, value: "$(var task)"}
+    - {name: controller.clock_mode, value: $(var clock)}
+    - {name: controller.theorem, value: $(var theorem)}
+    - {name: sim.clock_mode, value: $(var clock)}
+    - {name: sim.max_duration_s, value: $(var duration)}
+    - {name: sim.seed, value: $(var seed)}
+    - {name: sim.lockstep.wait_for_subscribers, value: 2}
+    - {name: sim.lockstep.wait_for_image_subscribers, value: 2}
+    - {name: sim.lockstep.wait_for_topics, value: "/clock=2,/sim/ground_truth=1,/jr3/wrench=2,/camera/camera_info=3,/tracker/features=3,/trajectory/desired=2,/controller/state=1,/joint_effort_cmd=2"}
+- node:
+    pkg: visforce_vision
+    exec: tracker
+    name: tracker
+    output: screen
+    param:
+    - {from: $(var config)/tracker.yaml}
+# compose:=false (`make demo CLOCK=realtime`): one process per node, each with its own
+# SCHED_FIFO priority (sched_priority in config/).
+- node:
+    unless: $(var compose)
     pkg: visforce_tools
     exec: recorder
     name: recorder
@@ -24,13 +67,7 @@ launch:
     - {name: output, value: $(var bag)}
     - {name: compression, value: lz4}
 - node:
-    pkg: visforce_vision
-    exec: tracker
-    name: tracker
-    output: screen
-    param:
-    - {from: $(var config)/tracker.yaml}
-- node:
+    unless: $(var compose)
     pkg: visforce_control
     exec: designer
     name: designer
@@ -40,6 +77,7 @@ launch:
     - {name: sim_clock, value: $(var sim_time)}
     - {name: task_file, value: "$(var task)"}
 - node:
+    unless: $(var compose)
     pkg: visforce_control
     exec: controller
     name: controller
@@ -49,6 +87,7 @@ launch:
     - {name: clock_mode, value: $(var clock)}
     - {name: theorem, value: $(var theorem)}
 - node:
+    unless: $(var compose)
     pkg: visforce_sim
     exec: sim
     name: sim

@@ -52,6 +52,7 @@ setup(
             "listener = visforce_tools.demo_nodes:listener_main",
             "recorder = visforce_tools.recorder_node:main",
             "player = visforce_tools.player_node:main",
+            "container = visforce_tools.container:main",
             "bag_bench = visforce_tools.bag_bench:main",
         ],
     },

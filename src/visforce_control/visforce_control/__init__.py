@@ -1,1 +1,8 @@
 """Adaptive visual position/force control, trajectory designer, visual-servo library."""
+
+# Nodes the component container (``visforce_tools container``) can create: class -> (module,
+# node name).
+COMPONENTS = {
+    "DesignerNode": ("visforce_control.designer_node", "designer"),
+    "ControllerNode": ("visforce_control.controller_node", "controller"),
+}

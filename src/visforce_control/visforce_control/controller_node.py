@@ -108,8 +108,8 @@ def _ns(stamp: Any) -> int:
 
 
 class ControllerNode(Node):
-    def __init__(self) -> None:
-        super().__init__("controller")
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__("controller", **kwargs)
         self.p = declare(self, PARAMS, self._on_change)
         self.lockstep = self.p["clock_mode"] == "lockstep"
         self.ctrl = VisualForceController(self._config())

@@ -1,10 +1,11 @@
 """`make demo`: the paper-1 task through the whole ROS graph, then its figures and metrics.
 
     python -m visforce_control.demo [--clock lockstep|realtime] [--out runs] [--theorem 2]
-                                    [--duration 12.5] [--seed 0]
+                                    [--duration 12.5] [--seed 0] [--compose auto|true|false]
 
 Runs ``config/launch/paper_demo.launch.yaml`` with ``visforce launch`` (sim, tracker,
-designer, controller, recorder), shows a progress line, stops the graph when the sim has run
+designer, controller, recorder; with ``--compose`` true, the default in lockstep, the four
+1 kHz nodes share one process), shows a progress line, stops the graph when the sim has run
 ``--duration`` of sim time, then writes ``runs/<stamp>/``: ``bag/`` (rosbag2, MCAP), the
 paper's figures and ``metrics.json``; ``runs/latest`` points to it. The nodes' output goes to
 ``runs/<stamp>/launch.log``.
@@ -34,6 +35,12 @@ LATENESS = re.compile(
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="demo", description=__doc__.splitlines()[0])
     ap.add_argument("--clock", choices=("lockstep", "realtime"), default="lockstep")
+    ap.add_argument(
+        "--compose",
+        choices=("auto", "true", "false"),
+        default="auto",
+        help="the 1 kHz nodes in one process (auto: in lockstep only)",
+    )
     ap.add_argument("--out", default="runs")
     ap.add_argument("--theorem", type=int, choices=(1, 2), default=2)
     ap.add_argument("--duration", type=float, default=12.5)
@@ -47,6 +54,7 @@ def main(argv: list[str] | None = None) -> int:
     run = Path(args.out).resolve() / stamp
     run.mkdir(parents=True, exist_ok=True)
     bag = run / "bag"
+    compose = args.compose if args.compose != "auto" else str(args.clock == "lockstep").lower()
     cmd = [
         sys.executable,
         "-m",
@@ -59,6 +67,9 @@ def main(argv: list[str] | None = None) -> int:
         f"duration:={args.duration}",
         f"theorem:={args.theorem}",
         f"seed:={args.seed}",
+        # auto: in lockstep the 1 kHz nodes share one process (the speed of the run); in
+        # realtime each node has a process and its own SCHED_FIFO priority
+        f"compose:={compose}",
     ]
     print(f"[demo] {args.clock} run of the paper's task (Theorem {args.theorem}) -> {run}")
     log = open(run / "launch.log", "w")  # noqa: SIM115 - closed below, after the stream ends

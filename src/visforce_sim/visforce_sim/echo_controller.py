@@ -8,6 +8,8 @@ sim benchmark's real-time factor is measured against, and a way to check the sim
 
 from __future__ import annotations
 
+from typing import Any
+
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
@@ -23,8 +25,8 @@ PARAMS = [
 
 
 class EchoController(Node):
-    def __init__(self) -> None:
-        super().__init__("echo_controller")
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__("echo_controller", **kwargs)
         self.p = declare(self, PARAMS)
         qos = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
         self.pub = self.create_publisher(JointEffortCommand, "joint_effort_cmd", qos)

@@ -146,8 +146,8 @@ def stamp_of(ns: int) -> Time:
 
 
 class SimNode(Node):
-    def __init__(self) -> None:
-        super().__init__("sim")
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__("sim", **kwargs)
         self.p = declare(self, PARAMS, self._on_param_change)
         self.lockstep = self.p["clock_mode"] == "lockstep"
         self._wait_topics = self._parse_wait_topics(self.p["lockstep.wait_for_topics"])

@@ -8,6 +8,8 @@ on-set-parameters callback, so both rejection paths of ``visforce param set`` ca
 
 from __future__ import annotations
 
+from typing import Any
+
 import rclpy
 from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, SetParametersResult
 from rclpy.node import Node
@@ -17,8 +19,8 @@ from visforce_tools.node_main import run_node
 
 
 class Talker(Node):
-    def __init__(self) -> None:
-        super().__init__("talker")
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__("talker", **kwargs)
         self.declare_parameter(
             "message",
             "hello",
@@ -56,8 +58,8 @@ class Talker(Node):
 
 
 class Listener(Node):
-    def __init__(self) -> None:
-        super().__init__("listener")
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__("listener", **kwargs)
         self._heard = 0
         self._pub = self.create_publisher(Int64, "heard", 10)
         self.create_subscription(String, "chatter", self._on_msg, 10)

@@ -19,6 +19,7 @@ from rclpy.signals import SignalHandlerOptions
 
 _STOP = threading.Event()  # set by the first SIGINT/SIGTERM
 DRAIN_S = 0.2  # [s] after a stop request: callbacks still served (inputs already received)
+CHECK_EVERY = 50  # spin turns between two reads of the context (see spin)
 FLUSH_TIMEOUT_S = 1.5  # [s] within `visforce launch`'s 2 s between SIGINT and SIGTERM
 
 
@@ -79,21 +80,46 @@ def flush_publishers(node: Node, timeout_s: float = FLUSH_TIMEOUT_S) -> list[str
 def spin(executor: Executor) -> None:
     """Spin until SIGINT/SIGTERM or shutdown. A loop of ``spin_once``: the EventsExecutor's
     own ``spin()`` (rclpy 7.1.6) holds the GIL while it waits, so it never returns on a
-    signal and burns a core."""
-    while executor_alive(executor):
+    signal and burns a core. The stop flag is read every turn; the context (a lock and a C
+    call, 5 % of a lockstep graph's thread when read per message) every ``CHECK_EVERY``."""
+    turns = 0
+    while not _STOP.is_set():
         executor.spin_once(timeout_sec=0.2)
+        turns += 1
+        if turns >= CHECK_EVERY:
+            turns = 0
+            if not executor_alive(executor):
+                return
+
+
+def request_stop() -> None:
+    """Ask this process's nodes to stop, as SIGINT would (e.g. a recorder's time limit)."""
+    _STOP.set()
 
 
 def run_node(factory: Callable[[], Node], args: list[str] | None = None) -> int:
     """Create the node from ``factory`` and spin it until SIGINT/SIGTERM. Returns exit code.
 
     ``args`` defaults to ``sys.argv`` so that ``--ros-args -p x:=1 -r a:=b`` work as with any
-    ROS 2 node. SIGINT and SIGTERM end the spin loop (a second one interrupts at once). The
-    node then serves callbacks for ``DRAIN_S`` more (what already arrived is answered), waits
-    up to ``FLUSH_TIMEOUT_S`` for its reliable subscribers to acknowledge what it published
+    ROS 2 node. See :func:`run_nodes` for the stop sequence.
+    """
+    return run_nodes(lambda: [factory()], args, getattr(factory, "__name__", "node"))
+
+
+def run_nodes(
+    factory: Callable[[], list[Node]], args: list[str] | None = None, what: str = "node"
+) -> int:
+    """Create the nodes from ``factory`` (one process, one executor thread) and spin them until
+    SIGINT/SIGTERM. Returns the exit code.
+
+    SIGINT and SIGTERM end the spin loop (a second one interrupts at once). The nodes then
+    serve callbacks for ``DRAIN_S`` more (what already arrived is answered), wait up to
+    ``FLUSH_TIMEOUT_S`` for their reliable subscribers to acknowledge what they published
     (:func:`flush_publishers`), so that a shutdown of the whole graph loses no message on its
-    way to the recorder, and only then is destroyed. A node with its own loop (``node.spin``)
-    must stop when :func:`executor_alive` turns false.
+    way to the recorder; a node's ``finish(executor)`` then runs (a recorder records the tail)
+    and the nodes are destroyed, last created first. A node with its own loop
+    (``node.spin(executor)``, which must stop when :func:`executor_alive` turns false) drives
+    the executor; at most one node of a process may have one.
     """
     # Threads (executor, render, deadline loops) hand the GIL over within 0.2 ms rather than
     # the default 5 ms, which would make a 1 kHz loop miss its deadlines.
@@ -103,36 +129,45 @@ def run_node(factory: Callable[[], Node], args: list[str] | None = None) -> int:
     )
     signal.signal(signal.SIGINT, _request_stop)
     signal.signal(signal.SIGTERM, _request_stop)
-    node = None
+    nodes: list[Node] = []
     code = 0
     try:
-        node = factory()
+        nodes = factory()
+        loops = [n for n in nodes if callable(getattr(n, "spin", None))]
+        if len(loops) > 1:
+            names = ", ".join(n.get_name() for n in loops)
+            raise ValueError(f"nodes {names} each run their own loop; one process runs one")
         executor = make_executor()
-        executor.add_node(node)
-        own_loop = getattr(node, "spin", None)  # a node may run its own loop (deadline-driven)
-        if callable(own_loop):
-            own_loop(executor)
+        for node in nodes:
+            executor.add_node(node)
+        if loops:
+            loops[0].spin(executor)
         else:
             spin(executor)
-        if node.context.ok():
+        if executor.context.ok():
             if _STOP.is_set():  # answer what already arrived (e.g. the last state of a run)
                 end = time.monotonic() + DRAIN_S
                 while time.monotonic() < end:
                     executor.spin_once(timeout_sec=0.02)
-            late = flush_publishers(node)
-            if late:
-                print(
-                    f"[{node.get_name()}] not acknowledged within {FLUSH_TIMEOUT_S} s at exit: "
-                    f"{', '.join(late)}",
-                    file=sys.stderr,
-                )
+            for node in nodes:
+                late = flush_publishers(node)
+                if late:
+                    print(
+                        f"[{node.get_name()}] not acknowledged within {FLUSH_TIMEOUT_S} s at "
+                        f"exit: {', '.join(late)}",
+                        file=sys.stderr,
+                    )
+            for node in nodes:
+                finish = getattr(node, "finish", None)
+                if callable(finish):
+                    finish(executor)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except Exception as exc:  # a node that dies says why, and exits non-zero
-        if node is not None and not node.context.ok():
+        if nodes and not nodes[0].context.ok():
             pass  # e.g. a publish racing Ctrl-C after rclpy shut down: a clean exit
         else:
-            name = node.get_name() if node is not None else getattr(factory, "__name__", "node")
+            name = nodes[0].get_name() if len(nodes) == 1 else what
             where = traceback.extract_tb(exc.__traceback__)[-1]
             print(
                 f"[{name}] fatal: {type(exc).__name__}: {exc} "
@@ -141,7 +176,10 @@ def run_node(factory: Callable[[], Node], args: list[str] | None = None) -> int:
             )
             code = 1
     finally:
-        if node is not None:
-            node.destroy_node()
+        for node in reversed(nodes):
+            try:
+                node.destroy_node()
+            except Exception as exc:  # one node failing to close must not keep the others open
+                print(f"[{node.get_name()}] destroy failed: {exc}", file=sys.stderr)
         rclpy.try_shutdown()
     return code

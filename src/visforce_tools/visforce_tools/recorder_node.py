@@ -25,13 +25,13 @@ import sys
 import time
 from typing import Any
 
-from rclpy.executors import SingleThreadedExecutor
+from rclpy.executors import Executor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from visforce_tools import bagio, msgutil
-from visforce_tools.node_main import FLUSH_TIMEOUT_S, executor_alive, run_node, stop_requested
+from visforce_tools.node_main import FLUSH_TIMEOUT_S, request_stop, run_node, stop_requested
 from visforce_tools.params import P, declare
 
 GRAPH_POLL_S = 0.5
@@ -116,6 +116,7 @@ class Recorder(Node):
         self._closed = False
         self.done = False
         self._poll_graph()
+        self.create_timer(0.05, self._housekeeping)
         print(f"[recorder] recording to '{self.output}'", flush=True)
 
     def _absolute(self, name: str) -> str:
@@ -214,22 +215,30 @@ class Recorder(Node):
         print(f"[recorder] Subscribed to topic '{topic}' ({type_name}, {reliability}, "
               f"{durability})", flush=True)  # fmt: skip
 
-    def spin(self, executor: SingleThreadedExecutor) -> None:
-        """Spin until SIGINT/SIGTERM or ``max_duration_s``; poll the graph and flush."""
+    def _housekeeping(self) -> None:
+        """Timer (every 0.05 s): subscribe to new topics, flush the bag, end at max_duration_s.
+
+        A timer rather than a loop of its own, so that the recorder also runs inside a
+        component container (``visforce_tools container``) beside the nodes it records."""
+        if self.done:
+            return
+        now = time.monotonic()
+        if now >= self._next_poll:
+            self._next_poll = now + GRAPH_POLL_S
+            self._poll_graph()
+        self.writer.tick()
         max_duration = float(self.p["max_duration_s"])
-        while executor_alive(executor) and not self.done:
-            executor.spin_once(timeout_sec=0.05)
-            now = time.monotonic()
-            if now >= self._next_poll:
-                self._next_poll = now + GRAPH_POLL_S
-                self._poll_graph()
-            self.writer.tick()
-            if max_duration > 0 and now - self._start >= max_duration:
-                self.done = True
-        if stop_requested() and executor.context.ok():
+        if max_duration > 0 and now - self._start >= max_duration:
+            self.done = True
+            request_stop()  # the process stops as on SIGINT, without recording a tail
+
+    def finish(self, executor: Executor) -> None:
+        """At the end of the process's spin (node_main.run_nodes): after SIGINT/SIGTERM,
+        record the tail the publishers are flushing."""
+        if not self.done and stop_requested() and executor.context.ok():
             self._record_the_tail(executor)
 
-    def _record_the_tail(self, executor: SingleThreadedExecutor) -> None:
+    def _record_the_tail(self, executor: Executor) -> None:
         """After SIGINT/SIGTERM the publishers flush what they sent (node_main): keep
         recording until nothing arrived for TAIL_QUIET_S (at most FLUSH_TIMEOUT_S + 0.4 s,
         inside `visforce launch`'s 2 s between SIGINT and SIGTERM)."""

@@ -53,8 +53,8 @@ CONFIG_KEYS = {f for f in TrackerConfig.__dataclass_fields__}
 
 
 class TrackerNode(Node):
-    def __init__(self) -> None:
-        super().__init__("tracker")
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__("tracker", **kwargs)
         self.p = declare(self, PARAMS, self._on_change)
         self.tracker = MarkerTracker(TrackerConfig(**{k: self.p[k] for k in CONFIG_KEYS}))
         qos = QoSProfile(depth=10)

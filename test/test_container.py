@@ -1,0 +1,131 @@
+"""The component container (visforce_tools container): its spec parsing, and real nodes
+exchanging messages inside one process."""
+
+from __future__ import annotations
+
+import re
+import signal
+import sys
+
+import pytest
+
+from visforce_tools.container import parse_components, shared_ros_args, split_overrides
+from visforce_tools.testing import Collector, RosTestEnv, wait_for
+
+VISFORCE = [sys.executable, "-m", "visforce_tools.cli"]
+TABLE = {"SimNode": ("fake.sim_node", "sim"), "Recorder": ("fake.rec", "recorder")}
+
+
+def _lookup(pkg: str) -> dict:
+    if pkg != "fake":
+        raise ImportError(f"No module named '{pkg}'")
+    return TABLE
+
+
+@pytest.mark.unit
+def test_components_resolve_with_their_node_names() -> None:
+    comps = parse_components(["fake::Recorder", "sim2=fake::SimNode", " fake::SimNode "], _lookup)
+    assert [(c.name, c.module, c.class_name, c.renamed) for c in comps] == [
+        ("recorder", "fake.rec", "Recorder", False),
+        ("sim2", "fake.sim_node", "SimNode", True),
+        ("sim", "fake.sim_node", "SimNode", False),
+    ]
+
+
+@pytest.mark.unit
+@pytest.mark.parametrize(
+    ("specs", "message"),
+    [
+        (["fake.SimNode"], r"components\[0\] 'fake.SimNode': expected 'pkg::Class'"),
+        (["fake::Sim"], r"components\[0\] 'fake::Sim': 'fake' has no component 'Sim' .*SimNode"),
+        (["fake::SimNode", "nope::X"], r"components\[1\] 'nope::X': package 'nope' cannot be"),
+        (["fake::SimNode", "fake::SimNode"], r"components\[1\] .*second node named 'sim'"),
+        (["1x=fake::SimNode"], r"expected 'pkg::Class' or 'name=pkg::Class'"),
+        ([], r"components: empty"),
+    ],
+)
+def test_bad_components_name_the_entry(specs: list[str], message: str) -> None:
+    with pytest.raises(ValueError, match=message):
+        parse_components(specs, _lookup)
+
+
+@pytest.mark.unit
+def test_overrides_go_to_their_component() -> None:
+    values = {
+        "components": ["x"],
+        "use_sim_time": False,
+        "start_type_description_service": True,
+        "sim.max_duration_s": 12.5,
+        "sim.lockstep.wait_for_topics": "/clock=2",
+        "recorder.all": True,
+        "simm.seed": 3,
+        "loose": 1,
+    }
+    per, unmatched = split_overrides(values, ["sim", "recorder"])
+    assert per == {
+        "sim": {"max_duration_s": 12.5, "lockstep.wait_for_topics": "/clock=2"},
+        "recorder": {"all": True},
+    }
+    assert unmatched == ["simm.seed", "loose"]
+
+
+@pytest.mark.unit
+def test_shared_arguments_keep_files_and_topic_remaps_only() -> None:
+    argv = ["container", "--foo", "--ros-args", "-r", "__node:=station", "--params-file", "a.yaml"]
+    argv += ["-p", "components:=[x]", "-r", "chatter:=/words", "-r", "talker:__ns:=/x"]
+    argv += ["--remap", "__ns:=/demo", "--log-level", "debug", "--", "-r", "after:=end"]
+    assert shared_ros_args(argv) == ["--params-file", "a.yaml", "-r", "chatter:=/words"]
+
+
+@pytest.mark.node
+def test_every_registered_component_is_a_node_class() -> None:
+    import importlib
+
+    from rclpy.node import Node
+
+    for pkg in ("visforce_tools", "visforce_sim", "visforce_control", "visforce_vision"):
+        table = importlib.import_module(pkg).COMPONENTS
+        for comp in parse_components([f"{pkg}::{cls}" for cls in table]):
+            cls = getattr(importlib.import_module(comp.module), comp.class_name)
+            assert issubclass(cls, Node), comp.spec
+
+
+@pytest.mark.node
+@pytest.mark.timeout(60)
+def test_container_runs_components_that_talk_over_topics(ros: RosTestEnv, tmp_path) -> None:
+    from std_msgs.msg import Int64, String
+
+    params = tmp_path / "p.yaml"
+    params.write_text("talker:\n  ros__parameters:\n    message: composed\n")
+    probe = ros.node("probe")
+    words = Collector(probe, String, "/words")
+    heard = Collector(probe, Int64, "/ear/heard")
+    cmd = [*VISFORCE, "run", "visforce_tools", "container", "--ros-args", "-r", "__node:=box"]
+    cmd += ["-p", "components:=['visforce_tools::Talker', 'ear=visforce_tools::Listener']"]
+    cmd += ["-p", "talker.rate_hz:=50.0", "-p", "ear.unknown:=1", "-p", "nobody.x:=2"]
+    cmd += ["--params-file", str(params), "-r", "chatter:=/words", "-r", "heard:=/ear/heard"]
+    proc = ros.start(cmd)
+    msgs = words.wait(5, timeout=30)
+    assert len(msgs) >= 5
+    assert msgs[0].data.startswith("composed ")  # the params file reached the component
+    # the renamed listener heard the talker inside the process, through the remapped topic
+    assert wait_for(lambda: len(heard) >= 3, 20)
+    names = probe.get_node_names_and_namespaces()
+    assert {("box", "/"), ("talker", "/"), ("ear", "/")} <= set(names)
+    code = ros.stop(proc, signal.SIGINT, timeout=10.0)
+    text = proc.stdout.read()
+    assert code == 0, text
+    assert "parameter 'nobody.x' names no component" in text
+    assert re.search(r"running 2 components in one process: talker .*ear ", text), text
+
+
+@pytest.mark.node
+@pytest.mark.timeout(60)
+def test_container_with_a_bad_component_exits_and_says_which(ros: RosTestEnv) -> None:
+    cmd = [*VISFORCE, "run", "visforce_tools", "container", "--ros-args"]
+    cmd += ["-p", "components:=['visforce_tools::Talker', 'visforce_tools::Talkr']"]
+    proc = ros.start(cmd)
+    out, _ = proc.communicate(timeout=30)
+    text = out
+    assert proc.returncode == 1, text
+    assert "components[1] 'visforce_tools::Talkr': 'visforce_tools' has no component" in text
