@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import math
+import os
+import signal
 import threading
 
 import pytest
@@ -89,6 +91,48 @@ def test_lockstep_rates_and_image_stamps(ros, root) -> None:
     first = images.messages[0]
     assert (first.width, first.height, first.encoding) == (640, 480, "rgb8")
     assert len(first.data) == 640 * 480 * 3
+
+
+def _render_processes(pid: int) -> list[int]:
+    """The sim's multiprocessing children that render (not the resource tracker)."""
+    out = []
+    for task in os.listdir(f"/proc/{pid}/task"):
+        with open(f"/proc/{pid}/task/{task}/children") as f:
+            for child in f.read().split():
+                with open(f"/proc/{child}/cmdline", "rb") as c:
+                    if b"spawn_main" in c.read():
+                        out.append(int(child))
+    return out
+
+
+@pytest.mark.node
+@pytest.mark.timeout(90)
+def test_renderer_survives_ctrl_c_and_its_death_only_drops_frames(ros, root) -> None:
+    node = ros.node("renderer_test")
+    images = Collector(node, Image, "/camera/image_raw", QoSProfile(depth=100))
+    proc = _start_sim(ros, root, "camera.enabled:=true")
+    renderer: list[int] = []
+
+    def script(k: int, js) -> list[float]:
+        if k == 20:
+            renderer.extend(_render_processes(proc.pid))
+            os.kill(renderer[0], signal.SIGINT)  # Ctrl-C reaches the group: ignored
+        if k == 200:
+            os.kill(renderer[0], signal.SIGKILL)  # a crash: frames are dropped, steps go on
+        return [0.0, 0.0]
+
+    ctl = ScriptedController(node, script, steps=400)
+    _wait_done(ros, ctl, proc)
+    assert len(renderer) == 1, "the sim has one render process"
+    # every frame captured before the kill (30 Hz: steps 0, 34, 67, ...), SIGINT or not; none
+    # after it
+    stamps = [_stamp_ns(m) // 1_000_000 for m in images.wait(6, 10.0)]
+    assert stamps == [0, 34, 67, 100, 134, 167], stamps
+    assert proc.poll() is None, "the sim must keep running"
+    ros.stop(proc)
+    out = proc.stdout.read()
+    assert "camera: frame dropped (render process gone" in out, out[-3000:]
+    assert "fatal" not in out and "Traceback" not in out, out[-3000:]
 
 
 @pytest.mark.node

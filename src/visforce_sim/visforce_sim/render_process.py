@@ -20,6 +20,7 @@ from __future__ import annotations
 import contextlib
 import multiprocessing as mp
 import os
+import signal
 import threading
 import time
 from multiprocessing import shared_memory
@@ -41,6 +42,9 @@ def _die_with_parent() -> None:
 
 def _worker(conn: Any, shm_name: str, cfg: dict, shape: tuple[int, int, int]) -> None:
     _die_with_parent()
+    # Ctrl-C reaches the whole process group; the sim decides when rendering ends (it sends
+    # None at close), so a stop request must not kill frames the sim still renders
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
     os.environ.setdefault("MUJOCO_GL", "egl")
     # Mesa's llvmpipe would render on every core at once, 30 times a second, preempting the
     # 1 kHz loop on a 2-core machine; one rasteriser thread leaves the other cores free.
@@ -131,8 +135,11 @@ class ProcessRenderer:
                 raise RuntimeError(f"render: {SLOTS} frames already in flight")
             job, self._next_job = self._next_job, self._next_job + 1
             slot = job % SLOTS
+            try:
+                self._conn.send((job, slot, np.asarray(qpos, float)))
+            except (OSError, EOFError) as exc:  # the render process is gone
+                raise RuntimeError(f"render process gone ({exc})") from None
             self._status[job] = None
-            self._conn.send((job, slot, np.asarray(qpos, float)))
         return RenderJob(self, job, slot)
 
     def _poll(self, job: int, timeout: float | None) -> bool:
@@ -140,9 +147,12 @@ class ProcessRenderer:
         with self._lock:
             while self._status.get(job) is None:
                 left = None if deadline is None else max(0.0, deadline - time.monotonic())
-                if not self._conn.poll(left):
-                    return False
-                kind, done_job, err = self._conn.recv()
+                try:
+                    if not self._conn.poll(left):
+                        return False
+                    kind, done_job, err = self._conn.recv()
+                except (OSError, EOFError) as exc:  # the render process is gone
+                    raise RuntimeError(f"render process gone ({exc})") from None
                 self._status[done_job] = "" if kind == "done" else (err or "render failed")
             return True
 

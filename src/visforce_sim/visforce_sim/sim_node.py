@@ -252,15 +252,15 @@ class SimNode(Node):
             return
         if self._renderer is not None and self._is_capture_step(self._k):
             latency = int(round(self.p["camera.latency_s"] / DT))
-            if self.lockstep and self._renderer.in_flight() >= SLOTS:
-                self._pending[0][2].result(timeout=10.0)  # lockstep: wait, never drop
             try:
+                if self.lockstep and self._renderer.in_flight() >= SLOTS:
+                    self._pending[0][2].result(timeout=10.0)  # lockstep: wait, never drop
                 job = self._renderer.submit(self.station.render_qpos())
                 self._pending.append((self._k + latency, self._now_ns(), job))
-            except RuntimeError:  # realtime: the renderer is behind, this frame is dropped
+            except RuntimeError as exc:  # realtime: the renderer is behind; or it is gone
                 self.frames_dropped += 1
                 self.get_logger().warn(
-                    f"camera: renderer busy, frame dropped ({self.frames_dropped} so far)",
+                    f"camera: frame dropped ({exc}; {self.frames_dropped} so far)",
                     throttle_duration_sec=1.0,
                 )
         self.station.step(tau)
