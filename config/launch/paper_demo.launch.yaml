@@ -35,6 +35,9 @@ launch:
       - "visforce_control::ControllerNode"
       - "visforce_sim::SimNode"
     - {name: recorder.all, value: true}
+    # /clock is not recorded: every message carries its step's stamp, and a replay makes
+    # /clock from the bag time (visforce bag play ... -p clock_hz:=1000.0)
+    - {name: recorder.exclude_regex, value: "^/clock$"}
     - {name: recorder.output, value: $(var bag)}
     - {name: recorder.compression, value: lz4}
     - {name: designer.sim_clock, value: $(var sim_time)}
@@ -46,7 +49,7 @@ launch:
     - {name: sim.seed, value: $(var seed)}
     - {name: sim.lockstep.wait_for_subscribers, value: 2}
     - {name: sim.lockstep.wait_for_image_subscribers, value: 2}
-    - {name: sim.lockstep.wait_for_topics, value: "/clock=2,/sim/ground_truth=1,/jr3/wrench=2,/camera/camera_info=3,/tracker/features=3,/trajectory/desired=2,/controller/state=1,/joint_effort_cmd=2"}
+    - {name: sim.lockstep.wait_for_topics, value: "/clock=1,/sim/ground_truth=1,/jr3/wrench=2,/camera/camera_info=3,/tracker/features=3,/trajectory/desired=2,/controller/state=1,/joint_effort_cmd=2"}
 - node:
     pkg: visforce_vision
     exec: tracker
@@ -64,6 +67,7 @@ launch:
     output: screen
     param:
     - {name: all, value: true}
+    - {name: exclude_regex, value: "^/clock$"}
     - {name: output, value: $(var bag)}
     - {name: compression, value: lz4}
 - node:
@@ -100,4 +104,4 @@ launch:
     - {name: lockstep.wait_for_subscribers, value: 2}
     - {name: lockstep.wait_for_image_subscribers, value: 2}
     # the recorder (and designer, controller) on every topic published from the first step
-    - {name: lockstep.wait_for_topics, value: "/clock=2,/sim/ground_truth=1,/jr3/wrench=2,/camera/camera_info=3,/tracker/features=3,/trajectory/desired=2,/controller/state=1,/joint_effort_cmd=2"}
+    - {name: lockstep.wait_for_topics, value: "/clock=1,/sim/ground_truth=1,/jr3/wrench=2,/camera/camera_info=3,/tracker/features=3,/trajectory/desired=2,/controller/state=1,/joint_effort_cmd=2"}
