@@ -129,3 +129,23 @@ def test_container_with_a_bad_component_exits_and_says_which(ros: RosTestEnv) ->
     text = out
     assert proc.returncode == 1, text
     assert "components[1] 'visforce_tools::Talkr': 'visforce_tools' has no component" in text
+
+
+@pytest.mark.node
+@pytest.mark.timeout(120)
+def test_ipc_bench_measures_every_layout(ros: RosTestEnv) -> None:
+    """The benchmark the container's rationale quotes runs and reports each layout (no
+    threshold: speed is read from `make bench`, not asserted)."""
+    out = ros.run(
+        [*VISFORCE, "run", "visforce_tools", "ipc_bench", "--seconds", "0.5"]
+        + ["--domain-id", str(ros.domain_id)],
+        timeout=100,
+    )
+    assert out.returncode == 0, out.stderr
+    rows = re.findall(r"^(.+?): +([\d.]+) us wall, +([\d.]+) us CPU per message", out.stdout, re.M)
+    assert [r[0].strip() for r in rows] == [
+        "one process, EventsExecutor",
+        "two processes, EventsExecutor",
+        "two processes, SingleThreadedExecutor",
+    ], out.stdout
+    assert all(float(w) > 0 and float(c) > 0 for _, w, c in rows)

@@ -53,6 +53,7 @@ setup(
             "recorder = visforce_tools.recorder_node:main",
             "player = visforce_tools.player_node:main",
             "container = visforce_tools.container:main",
+            "ipc_bench = visforce_tools.ipc_bench:main",
             "bag_bench = visforce_tools.bag_bench:main",
         ],
     },

@@ -37,10 +37,11 @@ def stop_requested() -> bool:
 def make_executor() -> Executor:
     """The executor every visforce node spins: rclpy's C++ ``EventsExecutor``.
 
-    It dispatches a message in about 100 us of CPU where ``SingleThreadedExecutor`` spends
-    about 320 us (a JointState stream between two processes on this 2-core machine), which
-    decides how fast a lockstep graph of 1 kHz nodes runs. Its callbacks get no message info
-    (a two-argument callback is called with the message only).
+    A lockstep JointState message between two processes costs 127-158 us of CPU with it and
+    304-327 us with ``SingleThreadedExecutor`` on this 2-core machine (``visforce run
+    visforce_tools ipc_bench``), which decides how fast a lockstep graph of 1 kHz nodes runs.
+    Its callbacks get no message info (a two-argument callback is called with the message
+    only).
     ``VISFORCE_EXECUTOR=single`` selects the pure-Python executor instead.
     """
     if os.environ.get("VISFORCE_EXECUTOR", "events") == "single":

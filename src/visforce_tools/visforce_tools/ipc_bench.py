@@ -1,0 +1,190 @@
+"""Message cost benchmark: what one lockstep message costs inside a process and between two.
+
+    visforce run visforce_tools ipc_bench [--seconds 3]
+
+A ping-pong of ``sensor_msgs/JointState`` (2 joints) and ``std_msgs/Int64``, each message
+published only when the previous one has been answered, the way a lockstep graph passes its
+messages. Three layouts, one after the other in a private ROS domain on loopback:
+1. ``one process``: both nodes in one process, spun by one ``EventsExecutor`` thread (what
+   ``visforce_tools container`` runs);
+2. ``two processes``: the echo node in a child process, both on ``EventsExecutor``;
+3. ``two processes, SingleThreadedExecutor``: the same with rclpy's Python executor.
+For each it prints the wall time per message and the CPU per message (user + system of the
+process(es), every thread included). These are the figures docs/ARCHITECTURE.md
+("Processes") and ``node_main.make_executor`` quote.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import signal
+import subprocess
+import sys
+import time
+
+QOS_DEPTH = 1000
+
+
+def _executor(kind: str):
+    if kind == "single":
+        from rclpy.executors import SingleThreadedExecutor
+
+        return SingleThreadedExecutor()
+    from rclpy.experimental import EventsExecutor
+
+    return EventsExecutor()
+
+
+def _qos():
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+
+    return QoSProfile(depth=QOS_DEPTH, reliability=ReliabilityPolicy.RELIABLE)
+
+
+def _echo_node(name: str = "ipc_echo"):
+    """Answers each /ping JointState with an Int64 on /pong."""
+    import rclpy
+    from sensor_msgs.msg import JointState
+    from std_msgs.msg import Int64
+
+    node = rclpy.create_node(name)
+    node.pings = 0
+    pub = node.create_publisher(Int64, "/pong", _qos())
+    answer = Int64()
+
+    def on_ping(msg: JointState) -> None:
+        answer.data = msg.header.stamp.nanosec
+        pub.publish(answer)
+        node.pings += 1
+
+    node.create_subscription(JointState, "/ping", on_ping, _qos())
+    return node
+
+
+def echo_main(executor: str) -> int:
+    """The child process of the two-process layouts: echo until SIGINT, then print the CPU
+    time spent from the first ping on (the ping side warms up with 50 messages first)."""
+    import signal
+
+    import rclpy
+
+    stop = []
+    signal.signal(signal.SIGINT, lambda *_: stop.append(1))
+    rclpy.init(signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
+    node = _echo_node()
+    ex = _executor(executor)
+    ex.add_node(node)
+    print("ready", flush=True)
+    while not stop and node.pings < 1:
+        ex.spin_once(timeout_sec=0.05)
+    c0 = time.process_time()
+    while not stop:
+        ex.spin_once(timeout_sec=0.1)
+    print(f"cpu {time.process_time() - c0:.6f}", flush=True)
+    node.destroy_node()
+    rclpy.try_shutdown()
+    return 0
+
+
+def ping(executor: str, seconds: float, in_process: bool) -> tuple[int, float, float, float]:
+    """Ping-pong for ``seconds``; returns (round trips, wall [s], CPU here, CPU of the echo)."""
+    import rclpy
+    from sensor_msgs.msg import JointState
+    from std_msgs.msg import Int64
+
+    rclpy.init()
+    node = rclpy.create_node("ipc_ping")
+    pub = node.create_publisher(JointState, "/ping", _qos())
+    state = {"n": 0, "run": False}
+    msg = JointState(name=["joint1", "joint2"], position=[0.1, 0.2], velocity=[0.0, 0.0])
+    msg.effort = [0.0, 0.0]
+
+    def on_pong(_: Int64) -> None:
+        state["n"] += 1
+        if state["run"]:
+            msg.header.stamp.nanosec = state["n"] % 1_000_000_000
+            pub.publish(msg)
+
+    node.create_subscription(Int64, "/pong", on_pong, _qos())
+    ex = _executor(executor)
+    ex.add_node(node)
+    child = None
+    if in_process:
+        ex.add_node(_echo_node())
+    else:
+        cmd = [sys.executable, "-m", "visforce_tools.ipc_bench", "--echo", executor]
+        child = subprocess.Popen(cmd, stdout=subprocess.PIPE, text=True)
+        assert child.stdout is not None
+        if child.stdout.readline().strip() != "ready":
+            raise RuntimeError("the echo process did not start")
+    deadline = time.monotonic() + 10.0
+    while pub.get_subscription_count() < 1 or node.count_publishers("/pong") < 1:
+        ex.spin_once(timeout_sec=0.05)
+        if time.monotonic() > deadline:
+            raise RuntimeError("ping and echo did not match within 10 s")
+    state["run"] = True
+    pub.publish(msg)
+    while state["n"] < 50:  # warm up: discovery settled, the echo's CPU clock started
+        ex.spin_once(timeout_sec=0.2)
+    n0, c0, t0 = state["n"], time.process_time(), time.monotonic()
+    while time.monotonic() - t0 < seconds:
+        ex.spin_once(timeout_sec=0.2)
+    wall, cpu, trips = time.monotonic() - t0, time.process_time() - c0, state["n"] - n0
+    state["run"] = False
+    echo_cpu = 0.0
+    if child is not None:  # its CPU from matching on: discovery and the window
+        child.send_signal(signal.SIGINT)
+        out, _ = child.communicate(timeout=30.0)
+        for line in out.splitlines():
+            if line.startswith("cpu "):
+                echo_cpu = float(line.split()[1])
+    node.destroy_node()
+    rclpy.try_shutdown()
+    return trips, wall, cpu, echo_cpu
+
+
+def _run_layout(label: str, executor: str, in_process: bool, seconds: float, domain: int) -> str:
+    env = dict(os.environ, ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+    cmd = [sys.executable, "-m", "visforce_tools.ipc_bench", "--layout", executor]
+    cmd += ["--seconds", str(seconds)] + (["--in-process"] if in_process else [])
+    out = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=seconds + 90.0)
+    if out.returncode != 0:
+        return f"{label}: failed: {out.stderr.strip().splitlines()[-1:]}"
+    trips, wall, cpu, echo_cpu = (float(x) for x in out.stdout.split())
+    msgs = 2 * trips
+    if not msgs:
+        return f"{label}: no message went round"
+    return (
+        f"{label}: {1e6 * wall / msgs:6.1f} us wall, {1e6 * (cpu + echo_cpu) / msgs:6.1f} us CPU "
+        f"per message ({int(msgs)} messages in {wall:.1f} s)"
+    )
+
+
+def main(args: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="ipc_bench", description=__doc__.split("\n\n")[0])
+    ap.add_argument("--seconds", type=float, default=3.0, help="ping-pong time per layout")
+    ap.add_argument("--domain-id", type=int, default=97, help="private ROS domain (0-232)")
+    ap.add_argument("--echo", choices=("events", "single"), help=argparse.SUPPRESS)
+    ap.add_argument("--layout", choices=("events", "single"), help=argparse.SUPPRESS)
+    ap.add_argument("--in-process", action="store_true", help=argparse.SUPPRESS)
+    a = ap.parse_args(args)
+    if a.echo:
+        return echo_main(a.echo)
+    if a.layout:
+        trips, wall, cpu, echo_cpu = ping(a.layout, a.seconds, a.in_process)
+        print(trips, wall, cpu, echo_cpu)
+        return 0
+    layouts = [
+        ("one process, EventsExecutor            ", "events", True),
+        ("two processes, EventsExecutor          ", "events", False),
+        ("two processes, SingleThreadedExecutor  ", "single", False),
+    ]
+    print("lockstep ping-pong of JointState / Int64 (each sent when the last was answered):")
+    for label, executor, in_process in layouts:  # one after the other, in one domain
+        print(_run_layout(label, executor, in_process, a.seconds, a.domain_id), flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
