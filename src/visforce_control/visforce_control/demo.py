@@ -24,7 +24,10 @@ import sys
 import time
 from pathlib import Path
 
-RTF_LINE = re.compile(r"after ([\d.]+) s of wall time \(real-time factor ([\d.]+)\)")
+RTF_LINE = re.compile(
+    r"after ([\d.]+) s of wall time \(real-time factor ([\d.]+)\)"
+    r"(?:; this process: ([\d.]+) ms of CPU per step)?"
+)
 PROGRESS = re.compile(r"\[sim\].*t = ([\d.]+) s")
 LATENESS = re.compile(
     r"answer lateness over (\d+) states: p50 ([\d.]+) ms, p99 ([\d.]+) ms, "
@@ -82,7 +85,7 @@ def main(argv: list[str] | None = None) -> int:
         bufsize=1,
     )
     wall0 = time.monotonic()
-    sim_wall = rtf = None
+    sim_wall = rtf = sim_cpu = None
     lateness = None
     done = False
     try:
@@ -100,6 +103,7 @@ def main(argv: list[str] | None = None) -> int:
             m = RTF_LINE.search(line)
             if m:
                 sim_wall, rtf = float(m.group(1)), float(m.group(2))
+                sim_cpu = float(m.group(3)) if m.group(3) else None
                 done = True
                 break
             if "fatal" in line or "Traceback" in line:
@@ -122,7 +126,9 @@ def main(argv: list[str] | None = None) -> int:
         return 1
     from visforce_control.reports import constrained_task
 
-    extra = {"clock": args.clock, "theorem": args.theorem}
+    extra = {"clock": args.clock, "theorem": args.theorem, "compose": compose == "true"}
+    if sim_cpu is not None:  # the sim's process: the whole station when composed
+        extra["sim_process_cpu_ms_per_step"] = sim_cpu
     if lateness is not None:
         extra.update(
             controller_lateness_p50_ms=float(lateness.group(2)),
@@ -148,6 +154,7 @@ def main(argv: list[str] | None = None) -> int:
         "sim_time_s",
         "wall_time_s",
         "real_time_factor",
+        "sim_process_cpu_ms_per_step",
     )
     for k in keys:
         print(f"[demo] {k:28s} {metrics.get(k)}")

@@ -269,14 +269,17 @@ class SimNode(Node):
         self._publish_state()
         if self._k == 1:
             self._wall_first_step = time.monotonic()
+            self._cpu_first_step = time.process_time()
         if self._k % 1000 == 0:
             self.get_logger().info(f"t = {self.station.time:.3f} s")
         if 0 < self.p["max_duration_s"] <= self.station.time + 1e-12:
             self._stopped = True
             wall = time.monotonic() - self._wall_first_step
+            cpu_ms = (time.process_time() - self._cpu_first_step) * 1e3 / max(self._k - 1, 1)
             self.get_logger().info(
                 f"max_duration_s reached at t = {self.station.time:.3f} s after {wall:.3f} s "
-                f"of wall time (real-time factor {self.station.time / max(wall, 1e-9):.2f})"
+                f"of wall time (real-time factor {self.station.time / max(wall, 1e-9):.2f}); "
+                f"this process: {cpu_ms:.3f} ms of CPU per step"
             )
 
     def _is_capture_step(self, k: int) -> bool:

@@ -16,10 +16,11 @@ from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedE
 from rclpy.node import Node
 from rclpy.qos import ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
+from rclpy.task import Future
 
 _STOP = threading.Event()  # set by the first SIGINT/SIGTERM
 DRAIN_S = 0.2  # [s] after a stop request: callbacks still served (inputs already received)
-CHECK_EVERY = 50  # spin turns between two reads of the context (see spin)
+SPIN_SLICE_S = 0.05  # [s] spin() reads the stop flag at least this often
 FLUSH_TIMEOUT_S = 1.5  # [s] within `visforce launch`'s 2 s between SIGINT and SIGTERM
 
 
@@ -79,18 +80,18 @@ def flush_publishers(node: Node, timeout_s: float = FLUSH_TIMEOUT_S) -> list[str
 
 
 def spin(executor: Executor) -> None:
-    """Spin until SIGINT/SIGTERM or shutdown. A loop of ``spin_once``: the EventsExecutor's
-    own ``spin()`` (rclpy 7.1.6) holds the GIL while it waits, so it never returns on a
-    signal and burns a core. The stop flag is read every turn; the context (a lock and a C
-    call, 5 % of a lockstep graph's thread when read per message) every ``CHECK_EVERY``."""
-    turns = 0
+    """Spin until SIGINT/SIGTERM or shutdown, in slices of ``SPIN_SLICE_S``.
+
+    Each slice is one ``spin_until_future_complete`` on a future that never completes: the
+    executor dispatches event after event in C++ (1.9 us less per event than a Python loop of
+    ``spin_once``, 4 % of a lockstep station's thread) and returns at the slice's end, when
+    the stop flag and the context are read. (The EventsExecutor's own ``spin()``, rclpy
+    7.1.6, holds the GIL while it waits and never returns on a signal.)"""
+    never = Future()
     while not _STOP.is_set():
-        executor.spin_once(timeout_sec=0.2)
-        turns += 1
-        if turns >= CHECK_EVERY:
-            turns = 0
-            if not executor_alive(executor):
-                return
+        executor.spin_until_future_complete(never, timeout_sec=SPIN_SLICE_S)
+        if not executor_alive(executor):
+            return
 
 
 def request_stop() -> None:
