@@ -31,6 +31,7 @@ All gains are parameters with ranges, live-tunable (``visforce param set /contro
 from __future__ import annotations
 
 import bisect
+import math
 import time
 from typing import Any
 
@@ -201,13 +202,12 @@ class ControllerNode(Node):
     # ---- inputs ------------------------------------------------------------------------
     def _on_wrench(self, w: WrenchStamped) -> None:
         f = w.wrench.force
-        value = np.array([f.x, f.y, f.z])
-        if not np.all(np.isfinite(value)):
+        if not (math.isfinite(f.x) and math.isfinite(f.y) and math.isfinite(f.z)):
             self.get_logger().warn(
                 "/jr3/wrench: non-finite force ignored", throttle_duration_sec=1.0
             )
             return
-        self._last_wrench = value
+        self._last_wrench = value = np.array([f.x, f.y, f.z])
         if self.lockstep:
             self._wrench[_ns(w.header.stamp)] = value
             self._try_step()
@@ -242,7 +242,7 @@ class ControllerNode(Node):
             self.ctrl.lose_vision()
 
     def _on_state(self, js: JointState) -> None:
-        if len(js.position) != 2 or not np.all(np.isfinite(js.position)):
+        if len(js.position) != 2 or not all(map(math.isfinite, js.position)):
             self.get_logger().error(
                 f"/joint_states: need 2 finite positions, got {list(js.position)}; "
                 "not answered (the sim's watchdog applies its safe torque)",

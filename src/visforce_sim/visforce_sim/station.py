@@ -498,7 +498,7 @@ class Station:
             a = np.array(v, dtype=float)
         except (TypeError, ValueError) as e:
             raise ValueError(f"{name} must be 2 finite numbers, got {v!r}") from e
-        if a.shape != (2,) or not np.all(np.isfinite(a)):
+        if a.shape != (2,) or not (math.isfinite(a[0]) and math.isfinite(a[1])):
             raise ValueError(f"{name} must be 2 finite numbers, got {v!r}")
         return a
 

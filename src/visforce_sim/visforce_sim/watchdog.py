@@ -151,9 +151,8 @@ class Watchdog:
                 None,
                 f"effort: expected {n} values (one per name), got {len(eff)}: {list(eff)!r}",
             )
-        finite = np.isfinite(eff)
-        if not finite.all():
-            i = int(np.argmin(finite))
+        if not all(map(math.isfinite, eff)):  # (a ufunc + reduction costs 10x on 2 values)
+            i = int(np.argmin(np.isfinite(eff)))
             return None, f"effort[{i}] ({self._names[i]}): not finite ({eff[i]!r})"
         return eff, ""
 
