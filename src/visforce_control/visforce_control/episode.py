@@ -3,7 +3,8 @@
 This is what ``make compare`` sweeps, and a quick way to tune. It reproduces the graph's
 timing: 1 ms steps; a camera frame every 33/34 steps, delivered to the controller
 ``vision_delay_s`` after capture (the sim's 20 ms latency plus tracking); the designer's task
-clock starts at the first camera measurement and stops while the controller holds.
+clock starts at the first camera measurement's capture + ``start_delay_s`` (as the designer
+node's does) and stops while the controller holds.
 
 Vision: ``"projection"`` uses the true marker pixel of each frame plus Gaussian noise of
 ``pixel_noise_px`` (the tracker's measured error on rendered frames is about 0.1 px), so a
@@ -39,6 +40,7 @@ class EpisodeConfig:
     vision: str = "projection"  # projection | render
     pixel_noise_px: float = 0.1
     vision_delay_s: float = 0.030
+    start_delay_s: float = 0.031  # the designer's: t_task = 0 at first capture + this
     camera_rate_hz: float = 30.0
     initial_q: tuple[float, float] = (-2.0866, 2.3787)
     controller: ControllerConfig = field(default_factory=ControllerConfig)
@@ -92,6 +94,7 @@ def run_episode(ec: EpisodeConfig, progress=None) -> tuple[dict, dict]:
     delay = int(round(ec.vision_delay_s / dt))
     pending: list[tuple[int, int, np.ndarray | None]] = []  # (deliver step, capture step, uv)
     traj = None
+    start_k = 0  # the step at which t_task = 0 (the designer's start_delay_s)
     t_task = 0.0
     log = {
         k: []
@@ -135,11 +138,13 @@ def run_episode(ec: EpisodeConfig, progress=None) -> tuple[dict, dict]:
                 ctrl.lose_vision()
                 continue
             ctrl.vision(kc * dt, uv)
-            if traj is None:  # the designer's task clock starts at the first measurement
+            if traj is None:  # the designer: the first measurement starts the task clock
                 traj = task.bind(tuple(uv)) if task.starts_at_current else task.bind()
-        des = None if traj is None else Desired.from_sample(traj.sample(t_task))
+                start_k = kc + int(round(ec.start_delay_s / dt))
+        started = traj is not None and k >= start_k
+        des = Desired.from_sample(traj.sample(t_task)) if started else None
         out = ctrl.step(t, q, f, des)
-        if traj is not None and out.phase != PHASE_HOLD:
+        if started and out.phase != PHASE_HOLD:
             t_task += dt
         station.step(out.tau)
         log["t"].append(t)
