@@ -1,6 +1,7 @@
 """`make compare`: the paper's scheme against its variants and a baseline, cores in-process.
 
     python -m visforce_control.compare [--out runs/compare] [--draws 20] [--duration 12.5]
+                                       [--floors N,N_PER_PX_S ...]
 
 Rows (the paper's task, LuGre friction and JR3 noise in the plant, 10 % parameter error):
   Theorem 2 (config/controller.yaml)    the law with the LuGre compensator
@@ -9,6 +10,8 @@ Rows (the paper's task, LuGre friction and JR3 noise in the plant, 10 % paramete
   baseline PD image + PI force          no model, no adaptation
   Theorem 2 over N random draws         each of l1, l2, alpha_s, h, theta, beta_s off by
                                         +-10 % with random signs (mean, std, worst)
+  Theorem 2, contact floor F + K        with --floors F,K: min_contact_force_N = F and
+                                        contact_force_per_px_s = K (the force/contact trade)
 Writes compare.md (the table) and compare.json; runs without DDS, with a progress bar.
 """
 
@@ -55,12 +58,34 @@ def _bar(i: int, n: int, label: str, t0: float) -> None:
     )
 
 
+def _floor(text: str) -> tuple[float, float]:
+    """``--floors`` entry ``N,N_PER_PX_S`` -> (min_contact_force_N, contact_force_per_px_s)."""
+    try:
+        f0, k = (float(v) for v in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"'{text}': expected two numbers N,N_PER_PX_S (e.g. 0.3,0.02)"
+        ) from None
+    if not (f0 >= 0 and k >= 0):
+        raise argparse.ArgumentTypeError(f"'{text}': both values must be >= 0")
+    return f0, k
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="compare", description=__doc__.splitlines()[0])
     ap.add_argument("--out", default="runs/compare")
     ap.add_argument("--draws", type=int, default=20)
     ap.add_argument("--duration", type=float, default=12.5)
     ap.add_argument("--config", default=str(default_task_file().parents[1] / "controller.yaml"))
+    ap.add_argument(
+        "--floors",
+        nargs="*",
+        default=[],
+        type=_floor,
+        metavar="N,N_PER_PX_S",
+        help="extra Theorem 2 rows with this contact floor (min_contact_force_N, "
+        "contact_force_per_px_s), e.g. 0.3,0.02",
+    )
     args = ap.parse_args(sys.argv[1:] if argv is None else argv)
     tuned = config_from_yaml(Path(args.config))
     table1 = replace(
@@ -83,6 +108,14 @@ def main(argv: list[str] | None = None) -> int:
         ("Theorem 2, Table I gains", EpisodeConfig(controller=table1)),
         ("baseline PD image + PI force", EpisodeConfig(controller=tuned, baseline=True)),
     ]
+    for f0, k in args.floors:
+        floor = replace(tuned, min_contact_force_N=f0, contact_force_per_px_s=k)
+        rows.append(
+            (
+                f"Theorem 2, contact floor {f0:g} N + {k:g} N/(px/s)",
+                EpisodeConfig(controller=floor),
+            )
+        )
     rng = np.random.default_rng(2024)
     draws = [tuple(float(s) for s in rng.choice([-1.0, 1.0], 6)) for _ in range(args.draws)]
     n = len(rows) + len(draws)
