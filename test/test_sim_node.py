@@ -6,6 +6,7 @@ import math
 import os
 import signal
 import threading
+import time
 
 import pytest
 from geometry_msgs.msg import WrenchStamped
@@ -244,3 +245,27 @@ def test_lockstep_start_waits_for_the_listed_topics(ros, root) -> None:
     ros.stop(proc)
     out = proc.stdout.read()
     assert "lockstep.wait_for_topics: 'bad_entry' is not '/topic=N'; ignored" in out, out[-2000:]
+
+
+@pytest.mark.node
+@pytest.mark.timeout(60)
+def test_realtime_start_waits_for_the_graph(ros, root) -> None:
+    """On the wall clock too, the first step waits until the listed subscribers are matched,
+    so a recorder started with the graph gets every state from state 0 on."""
+    proc = _start_sim(
+        ros,
+        root,
+        "clock_mode:=realtime",
+        "camera.enabled:=false",
+        "max_duration_s:=0.5",
+        "lockstep.wait_for_topics:=/sim/ground_truth=1",
+    )
+    time.sleep(2.0)  # nobody listens yet: the sim must not run its 0.5 s now
+    node = ros.node("realtime_probe")
+    truth = Collector(node, ConstrainedGroundTruth, "/sim/ground_truth", RELIABLE)
+    states = Collector(node, JointState, "/joint_states", RELIABLE)
+    node.create_publisher(JointEffortCommand, "/joint_effort_cmd", RELIABLE)
+    got = states.wait(501, 20.0)
+    assert len(got) == 501, f"{len(got)} of the 501 states of 0.5 s (state 0 included)"
+    assert len(truth.wait(501, 5.0)) == 501
+    assert proc.poll() is None

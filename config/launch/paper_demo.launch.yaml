@@ -15,6 +15,10 @@ launch:
 - arg: {name: task, default: "", description: "task file (empty: the paper's task)"}
 - arg: {name: config, default: "$(find-pkg-share visforce_tools)/config", description: "parameter files"}
 - arg: {name: compose, default: "true", description: "recorder, designer, controller and sim in one process (visforce_tools container)"}
+# the sim's first step waits for every subscriber of the topics published from that step on
+# (the recorder's above all); /clock only exists on the lockstep clock
+- let: {name: clock_wait, value: "/clock=1,", if: $(var sim_time)}
+- let: {name: clock_wait, value: "", unless: $(var sim_time)}
 # compose:=true (what `make demo` runs in lockstep): the four 1 kHz nodes are components of one
 # process; every message between them is delivered inside it (docs/ARCHITECTURE.md,
 # "Processes"). The tracker (and the sim's renderer) keep processes of their own.
@@ -49,7 +53,7 @@ launch:
     - {name: sim.seed, value: $(var seed)}
     - {name: sim.lockstep.wait_for_subscribers, value: 2}
     - {name: sim.lockstep.wait_for_image_subscribers, value: 2}
-    - {name: sim.lockstep.wait_for_topics, value: "/clock=1,/sim/ground_truth=1,/jr3/wrench=2,/camera/camera_info=3,/tracker/features=3,/trajectory/desired=2,/controller/state=1,/joint_effort_cmd=2"}
+    - {name: sim.lockstep.wait_for_topics, value: "$(var clock_wait)/sim/ground_truth=1,/jr3/wrench=2,/camera/camera_info=3,/tracker/features=3,/trajectory/desired=2,/controller/state=1,/joint_effort_cmd=2"}
 - node:
     pkg: visforce_vision
     exec: tracker
@@ -103,5 +107,4 @@ launch:
     - {name: seed, value: $(var seed)}
     - {name: lockstep.wait_for_subscribers, value: 2}
     - {name: lockstep.wait_for_image_subscribers, value: 2}
-    # the recorder (and designer, controller) on every topic published from the first step
-    - {name: lockstep.wait_for_topics, value: "/clock=1,/sim/ground_truth=1,/jr3/wrench=2,/camera/camera_info=3,/tracker/features=3,/trajectory/desired=2,/controller/state=1,/joint_effort_cmd=2"}
+    - {name: lockstep.wait_for_topics, value: "$(var clock_wait)/sim/ground_truth=1,/jr3/wrench=2,/camera/camera_info=3,/tracker/features=3,/trajectory/desired=2,/controller/state=1,/joint_effort_cmd=2"}

@@ -69,14 +69,14 @@ PARAMS = [
     P(
         "lockstep.start_timeout_s",
         10.0,
-        "wall wait for a first command before stepping [s]",
+        "wall wait for a first command (realtime: for the graph) before stepping [s]",
         0.0,
         600.0,
     ),
     P(
         "lockstep.wait_for_subscribers",
         1,
-        "start once /joint_states has this many subscribers",
+        "start (both clocks) once /joint_states has this many subscribers",
         0,
         100,
     ),
@@ -153,9 +153,10 @@ class SimNode(Node):
         self._wait_topics = self._parse_wait_topics(self.p["lockstep.wait_for_topics"])
         self._make_station()
 
-        # 1 s of history: a sample lost in transport (large images share the wire) is
-        # repaired by the reliable protocol before it falls out of the queue
-        reliable = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
+        # 5 s of history: a sample a starved subscriber missed (a shared-memory queue full on
+        # an overloaded realtime run) is repaired by the reliable protocol before it falls
+        # out of the queue (1 s lost about 3 % of the realtime demo's states to the recorder)
+        reliable = QoSProfile(depth=5000, reliability=ReliabilityPolicy.RELIABLE)
         self.pub_clock = self.create_publisher(Clock, "/clock", reliable)
         self.pub_js = self.create_publisher(JointState, "joint_states", reliable)
         self.pub_wrench = self.create_publisher(WrenchStamped, "jr3/wrench", reliable)
@@ -197,8 +198,6 @@ class SimNode(Node):
         self._first_published = False
         if self.lockstep:
             self._timer = self.create_timer(0.002, self._lockstep_watch)
-        else:
-            self._publish_state()
         self.get_logger().info(
             f"station ready: {self.p['clock_mode']} clock, camera "
             f"{'on' if self._renderer else 'off'}, LuGre "
@@ -410,6 +409,40 @@ class SimNode(Node):
             out.append((topic, int(count)))
         return out
 
+    def _graph_connected(self) -> bool:
+        """The start condition of both clocks: /joint_states has ``lockstep.wait_for_subscribers``
+        subscribers, /joint_effort_cmd a publisher, the image
+        ``lockstep.wait_for_image_subscribers`` and each of ``lockstep.wait_for_topics`` its
+        count."""
+        return (
+            self.pub_js.get_subscription_count() >= self.p["lockstep.wait_for_subscribers"]
+            and self._sub_cmd.get_publisher_count() > 0
+            and self.pub_img.get_subscription_count()
+            >= self.p["lockstep.wait_for_image_subscribers"]
+            and all(self.count_subscribers(t) >= n for t, n in self._wait_topics)
+        )
+
+    def _realtime_start(self, executor) -> None:
+        """Realtime: hold the first deadline until the graph is connected (as the lockstep
+        start does, :meth:`_graph_connected`) and 0.2 s more, at most
+        ``lockstep.start_timeout_s`` after creation; so a recorder is matched on every topic
+        from the first step and the bag misses none."""
+        ready_at = None
+        while executor_alive(executor):
+            now = time.monotonic()
+            if ready_at is None and self._graph_connected():
+                ready_at = now
+            if ready_at is not None and now - ready_at > 0.2:
+                return
+            if now - self._t_created > self.p["lockstep.start_timeout_s"]:
+                self.get_logger().warn(
+                    "start: the graph is not connected after lockstep.start_timeout_s "
+                    f"({self.p['lockstep.start_timeout_s']:g} s; /joint_states has "
+                    f"{self.pub_js.get_subscription_count()} subscribers); stepping anyway"
+                )
+                return
+            executor.spin_once(timeout_sec=0.02)
+
     def _lockstep_start(self) -> bool:
         """Before the first answer: publish state 0 once the graph is connected.
 
@@ -423,13 +456,7 @@ class SimNode(Node):
         now = time.monotonic()
         timed_out = now - self._t_created > self.p["lockstep.start_timeout_s"]
         if not self._first_published:
-            ready = (
-                self.pub_js.get_subscription_count() >= self.p["lockstep.wait_for_subscribers"]
-                and self._sub_cmd.get_publisher_count() > 0
-                and self.pub_img.get_subscription_count()
-                >= self.p["lockstep.wait_for_image_subscribers"]
-                and all(self.count_subscribers(t) >= n for t, n in self._wait_topics)
-            )
+            ready = self._graph_connected()
             if ready and self._graph_ready_at is None:
                 self._graph_ready_at = now
             if timed_out or (
@@ -480,6 +507,8 @@ class SimNode(Node):
         if self.lockstep:
             spin(executor)
             return
+        self._realtime_start(executor)
+        self._publish_state()  # state 0, now that every subscriber is matched
         next_t = time.monotonic()
         while executor_alive(executor) and not self._stopped:
             next_t += DT
