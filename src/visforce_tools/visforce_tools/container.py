@@ -19,11 +19,15 @@ Parameters of the container node:
                             ``COMPONENTS`` table (its ``__init__.py``). Destroyed in reverse
                             order at exit, so a recorder listed first closes its bag last.
   <name>.<param>  any       given to component ``<name>`` as an override of ``<param>``
-                            (``sim.max_duration_s``, ``recorder.output``, ...).
+                            (``sim.max_duration_s``, ``recorder.output``, ...), read when
+                            the component is created; afterwards set the component's own
+                            parameter (``visforce param set /sim ...``).
 Parameter files given to the container (``--params-file``) reach every component, which
 takes its own section (``sim:``, ``controller:``) as it would in a process of its own. Remaps
 given to the container apply to every component, except ``__node`` and ``__ns``, which name
 the container. At most one component may run its own loop (the sim); it drives the executor.
+The process ends on SIGINT/SIGTERM, or when a component asks it to (a recorder's
+``max_duration_s``), with the stop sequence of :func:`visforce_tools.node_main.run_nodes`.
 """
 
 from __future__ import annotations
