@@ -78,20 +78,27 @@ class FakeClock:
         return out
 
 
-@pytest.mark.node
-@pytest.mark.timeout(60)
-def test_one_sample_per_clock_tick_start_on_features_and_hold(ros) -> None:
-    node = ros.node("designer_test")
+def _sim_time_designer(ros, name: str, **params):
+    """A sim-time designer (the installed paper task) and a probe node that drives its
+    /clock and /tracker/features and collects its samples, all matched."""
+    node = ros.node(name)
     samples = Collector(node, PT, "/trajectory/desired", RELIABLE)
     clock = FakeClock(node, samples)
     features = node.create_publisher(ImageFeatures, "/tracker/features", QoSProfile(depth=10))
-    hold_qos = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL)
-    state = node.create_publisher(Bool, "/controller/hold", hold_qos)
-    designer = _designer(ros, use_sim_time=True)  # default task_file: the installed paper task
+    designer = _designer(ros, use_sim_time=True, **params)
     assert wait_for(lambda: clock.pub.get_subscription_count() >= 1, 10.0)
     assert wait_for(lambda: features.get_subscription_count() >= 1, 10.0)
-    assert wait_for(lambda: state.get_subscription_count() >= 1, 10.0)
     assert wait_for(lambda: samples.sub.get_publisher_count() >= 1, 10.0)
+    return node, samples, clock, features, designer
+
+
+@pytest.mark.node
+@pytest.mark.timeout(60)
+def test_one_sample_per_clock_tick_start_on_features_and_hold(ros) -> None:
+    node, samples, clock, features, designer = _sim_time_designer(ros, "designer_test")
+    hold_qos = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+    state = node.create_publisher(Bool, "/controller/hold", hold_qos)
+    assert wait_for(lambda: state.get_subscription_count() >= 1, 10.0)
 
     # no tracked position yet: IDLE samples at (0, 0), one per tick, stamped with the tick
     idle = clock.tick(5)
@@ -214,14 +221,7 @@ def test_bad_task_file_logs_file_and_field_stays_idle(ros, root, tmp_path) -> No
 @pytest.mark.node
 @pytest.mark.timeout(60)
 def test_a_late_first_frame_starts_the_task_at_the_next_tick(ros) -> None:
-    node = ros.node("designer_late")
-    samples = Collector(node, PT, "/trajectory/desired", RELIABLE)
-    clock = FakeClock(node, samples)
-    features = node.create_publisher(ImageFeatures, "/tracker/features", QoSProfile(depth=10))
-    designer = _designer(ros, use_sim_time=True, start_delay_s=0.002)
-    assert wait_for(lambda: clock.pub.get_subscription_count() >= 1, 10.0)
-    assert wait_for(lambda: features.get_subscription_count() >= 1, 10.0)
-    assert wait_for(lambda: samples.sub.get_publisher_count() >= 1, 10.0)
+    _, _, clock, features, designer = _sim_time_designer(ros, "designer_late", start_delay_s=0.002)
     clock.tick(10)  # 0..9 ms; the frame captured at 1 ms was due at 3 ms
     tracked = ImageFeatures(status=ImageFeatures.TRACKING, ids=[0], u=[230.0], v=[100.0])
     tracked.header.stamp.nanosec = 1_000_000
