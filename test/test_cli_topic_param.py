@@ -5,6 +5,7 @@ from __future__ import annotations
 import re
 import subprocess
 import sys
+import time
 from collections import OrderedDict
 
 import numpy
@@ -297,6 +298,25 @@ def test_topic_list_info_echo_hz(ros):
     assert rates, out
     assert "\tmin: " in out and "window: " in out
     assert 40.0 <= rates[-1] <= 60.0, out
+
+
+@pytest.mark.node
+@pytest.mark.timeout(60)
+def test_hz_duration_counts_from_the_first_message(ros):
+    """`--duration` is the measuring window after the first message; a silent topic is an
+    error after `--timeout`, naming the topic."""
+    silent = cli(
+        ros, "topic", "hz", "/nobody", "std_msgs/msg/String", "--duration", "1", "--timeout", "1.5"
+    )
+    assert silent.returncode == 1
+    assert "no message received on '/nobody' in 1.5 s" in silent.stderr, silent.stderr
+    hz = cli_bg(ros, "topic", "hz", "/chatter", "--duration", "2", "--timeout", "30")
+    time.sleep(3.0)  # the talker starts only now: the window waits for its first message
+    start_talker(ros)
+    code, out, err = finish(hz)
+    assert code == 0, err
+    rates = [float(r) for r in re.findall(r"average rate: ([0-9.]+)", out)]
+    assert rates and 40.0 <= rates[-1] <= 60.0, out
 
 
 @pytest.mark.node

@@ -41,6 +41,7 @@ from rclpy.validate_full_topic_name import validate_full_topic_name
 from visforce_tools import msgutil
 
 DEFAULT_TYPE_WAIT_S = 5.0
+FIRST_MESSAGE_WAIT_S = 10.0  # [s] topic hz --duration: wait this long for the first message
 """How long ``echo``/``hz``/``info`` wait for an unknown topic to appear on the graph."""
 
 
@@ -438,7 +439,11 @@ def cmd_echo(args: argparse.Namespace) -> int:
 
 
 def cmd_hz(args: argparse.Namespace) -> int:
-    """``topic hz``: receive-rate statistics every second (wall-clock arrival times)."""
+    """``topic hz``: receive-rate statistics every second (wall-clock arrival times).
+
+    ``--duration S`` measures for S seconds from the first message (matching a publisher
+    takes a while on a loaded machine, and must not eat the window); with no message within
+    ``--timeout`` (default FIRST_MESSAGE_WAIT_S) it gives up with an error."""
     window = RateWindow(args.window)
     with cli_node("topic") as (node, executor):
         topic = resolve_topic(node, args.topic)
@@ -448,12 +453,21 @@ def cmd_hz(args: argparse.Namespace) -> int:
         node.create_subscription(
             cls, topic, lambda _m: window.add(time.monotonic()), qos, raw=True
         )
-        start = time.monotonic()
-        next_report = start + 1.0
+        created = time.monotonic()
+        first_wait = args.timeout if args.timeout is not None else FIRST_MESSAGE_WAIT_S
+        start = None  # arrival of the first message: the measuring window opens
+        next_report = created + 1.0
         last_count = 0
         while True:
             now = time.monotonic()
-            finished = args.duration is not None and now - start >= args.duration
+            if start is None and window.received:
+                start = now
+            if args.duration is None:
+                finished = False
+            elif start is None:
+                finished = now - created >= first_wait
+            else:
+                finished = now - start >= args.duration
             if now >= next_report or finished:
                 if window.received == last_count:
                     _out("no new messages\n")
@@ -467,7 +481,7 @@ def cmd_hz(args: argparse.Namespace) -> int:
                 break
             executor.spin_once(timeout_sec=0.02)
     if window.received == 0:
-        raise CliError(f"no message received on '{topic}' in {args.duration:g} s{domain_note()}")
+        raise CliError(f"no message received on '{topic}' in {first_wait:g} s{domain_note()}")
     return 0
 
 
@@ -637,8 +651,16 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "-w", "--window", type=_count(2), default=10000, help="messages in the statistics"
     )
-    p.add_argument("--duration", type=positive_float, help="stop after this many seconds")
-    p.add_argument("--timeout", type=positive_float, help="wait for the topic to appear [s]")
+    p.add_argument(
+        "--duration",
+        type=positive_float,
+        help="stop this many seconds after the first message",
+    )
+    p.add_argument(
+        "--timeout",
+        type=positive_float,
+        help="wait for the topic to appear, and with --duration for its first message [s]",
+    )
     _add_qos_args(p, depth=100)
     p.set_defaults(func=cmd_hz)
 
