@@ -7,10 +7,7 @@ import numpy as np
 import pytest
 
 from visforce_control.servo import (
-    IBVS,
-    PBVS,
     SIPVS,
-    VS25D,
     Gains,
     HomographyError,
     estimate_homography,
@@ -263,17 +260,9 @@ def test_projection_keeps_estimates_positive_under_adversarial_excitation():
 
 
 def test_laws_validate_input():
-    cam, tg, ps = _sim_setup()
-    g = Gains(k=1.0, k_xi=4.0, k_v=0.4)
-    laws = [
-        IBVS(ps, A, g),
-        PBVS(ps, A, g, d_star=tg.d_star, n_star_hint=tg.normal),
-        VS25D(ps, A, g, z_ref_star=1.0, n_star_hint=tg.normal),
-        SIPVS(ps, A, g, n_star_hint=tg.normal),
-    ]
-    R, t = matrix_from_rotvec(np.array([0.1, -0.2, 0.3])), np.array([0.05, 0.02, -0.1])
-    P = (tg.points - t) @ R
-    px, Z = cam.project(P)[0], P[:, 2]
+    from visforce_control.servo.bench import scene
+
+    laws, px, Z = scene()
     for law in laws:
         with pytest.raises(ValueError, match="pixels must have shape"):
             law.compute(px[:3], np.zeros(6), 1e-3, depths=Z)

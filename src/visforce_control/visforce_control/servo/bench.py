@@ -20,10 +20,10 @@ from visforce_control.servo.camera_sim import Camera, Target
 A = np.array([[400.0, 0.0, 320.0], [0.0, 410.0, 240.0], [0.0, 0.0, 1.0]])
 
 
-def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="servo_bench", description=__doc__.splitlines()[0])
-    ap.add_argument("--calls", type=int, default=2000)
-    args = ap.parse_args(sys.argv[1:] if argv is None else argv)
+def scene() -> tuple[list, np.ndarray, np.ndarray]:
+    """The four laws aimed at four coplanar points, and the pixels and depths of a view
+    0.3 rad / 0.11 m away from the goal: (laws, px, Z). The benchmark times them; the unit
+    tests check their input validation on the same scene."""
     cam = Camera(A.copy())
     c, h = np.array([-0.2, 0.1, 1.0]), 0.15
     tg = Target(c + np.array([[-h, -h, 0], [h, -h, 0], [h, h, 0], [-h, h, 0]]))
@@ -37,7 +37,14 @@ def main(argv: list[str] | None = None) -> int:
     ]
     R, t = matrix_from_rotvec(np.array([0.1, -0.2, 0.3])), np.array([0.05, 0.02, -0.1])
     P = (tg.points - t) @ R
-    px, Z = cam.project(P)[0], P[:, 2]
+    return laws, cam.project(P)[0], P[:, 2]
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="servo_bench", description=__doc__.splitlines()[0])
+    ap.add_argument("--calls", type=int, default=2000)
+    args = ap.parse_args(sys.argv[1:] if argv is None else argv)
+    laws, px, Z = scene()
     for law in laws:
         times = np.empty(args.calls)
         for i in range(args.calls):
