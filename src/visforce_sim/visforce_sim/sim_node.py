@@ -154,8 +154,8 @@ class SimNode(Node):
         self._make_station()
 
         # 5 s of history: a sample a starved subscriber missed (a shared-memory queue full on
-        # an overloaded realtime run) is repaired by the reliable protocol before it falls
-        # out of the queue (1 s lost about 3 % of the realtime demo's states to the recorder)
+        # an overloaded realtime run) is repaired by the reliable protocol (heartbeat every
+        # 50 ms, config/fastdds.xml) before it falls out of the queue
         reliable = QoSProfile(depth=5000, reliability=ReliabilityPolicy.RELIABLE)
         self.pub_clock = self.create_publisher(Clock, "/clock", reliable)
         self.pub_js = self.create_publisher(JointState, "joint_states", reliable)

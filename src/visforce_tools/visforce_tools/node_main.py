@@ -84,9 +84,10 @@ def spin(executor: Executor) -> None:
 
     Each slice is one ``spin_until_future_complete`` on a future that never completes: the
     executor dispatches event after event in C++ (1.9 us less per event than a Python loop of
-    ``spin_once``, 4 % of a lockstep station's thread) and returns at the slice's end, when
-    the stop flag and the context are read. (The EventsExecutor's own ``spin()``, rclpy
-    7.1.6, holds the GIL while it waits and never returns on a signal.)"""
+    ``spin_once`` in an in-process ping-pong; a lockstep step has about 20 events) and
+    returns at the slice's end, when the stop flag and the context are read. (The
+    EventsExecutor's own ``spin()``, rclpy 7.1.6, holds the GIL while it waits and never
+    returns on a signal.)"""
     never = Future()
     while not _STOP.is_set():
         executor.spin_until_future_complete(never, timeout_sec=SPIN_SLICE_S)
