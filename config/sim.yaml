@@ -40,6 +40,12 @@ sim:
 
     contact:
       b_t: 2.0                    # [N*s/m] viscous tangential contact friction J^T B_t J q_dot
+      mu: 0.15                    # Coulomb friction coefficient
+      coulomb: applied            # applied: -mu lambda_n tanh(v_t / v_slip) on a frictionless
+                                  # MuJoCo contact; mujoco: MuJoCo's elliptic cone, which lifts
+                                  # a tip sliding under ~1 N off the wall every 4-8 ms
+                                  # (python -m visforce_sim.contact_check prints both)
+      v_slip: 0.002               # [m/s] applied Coulomb: 76 % of mu lambda_n at v_slip
 
     safe:
       damping: [2.0, 0.5]         # [N*m*s/rad] safe torque = -damping * q_dot

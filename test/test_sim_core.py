@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from visforce_sim.camera import CameraParams, CameraRenderer, project
+from visforce_sim.contact_check import slide
 from visforce_sim.lugre import LuGre, LuGreParams
 from visforce_sim.model import build_pinocchio_model, model_path
 from visforce_sim.sensors import JR3, Encoders, JR3Params
@@ -263,6 +264,24 @@ def test_sliding_2cm_s_keeps_contact() -> None:
     assert touched is not None and touched < 300
     assert lost == 0, f"contact lost on {lost} steps after touchdown"
     assert np.mean(v_meas) == pytest.approx(0.02, rel=0.05)
+
+
+@pytest.mark.timeout(60)
+@pytest.mark.parametrize("force_N, speed", [(0.3, 0.04), (0.5, 0.04), (1.0, 0.08)])
+def test_light_sliding_contact_holds(force_N: float, speed: float) -> None:
+    # the task's contact point, an ideal force controller: MuJoCo's own friction cone lifts
+    # the tip off here for 96-247 steps of 1500 (contact_check); the applied Coulomb must not
+    r = slide("applied", force_N, speed)
+    assert r.lost_steps == 0
+    assert r.friction_ratio == pytest.approx(0.15, rel=0.01)
+    assert r.force_std_N < 0.2
+
+
+def test_contact_params_reject_bad_coulomb() -> None:
+    with pytest.raises(ValueError, match="contact.coulomb"):
+        StationConfig.from_dict({"contact": {"coulomb": "pyramidal"}})
+    with pytest.raises(ValueError, match="contact.v_slip"):
+        StationConfig.from_dict({"contact": {"v_slip": 0.0}})
 
 
 # ------------------------------------------------------------------------------ LuGre

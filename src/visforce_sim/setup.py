@@ -38,6 +38,7 @@ setup(
             "sim = visforce_sim.sim_node:main",
             "echo_controller = visforce_sim.echo_controller:main",
             "sim_bench = visforce_sim.bench:main",
+            "contact_check = visforce_sim.contact_check:main",
         ],
     },
 )

@@ -32,6 +32,10 @@
   Contact: only the tip-wall pair collides (every geom has contype = conaffinity = 0; the pair
   is explicit below) with condim 3, mu = 0.15, solref 0.004 1, default solimp,
   solreffriction 0.3 1, elliptic cone, impratio 10, timestep 1 ms (GUIDE.md section 1).
+  By default (contact.coulomb = applied) visforce_sim.station sets the pair's condim to 1 at
+  load and applies the Coulomb friction itself, -mu lambda_n tanh(v_t / v_slip): MuJoCo's soft
+  cone lifts a tip sliding under ~1 N off the wall every few ms (visforce_sim.contact_check).
+  contact.coulomb = mujoco keeps the condim 3 friction below.
   The wall face is at x_b = x_w - r_tip, with x_w = (beta_v - 136 px) / |alpha_h| = 0.014755 m
   the contact line of the tip CENTRE (image line v = 136 px, eq. 7). The pose written here is
   nominal; visforce_sim.station recomputes the wall and camera poses from the camera

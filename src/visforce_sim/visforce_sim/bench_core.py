@@ -11,15 +11,8 @@ import time
 import numpy as np
 
 from .camera import CameraRenderer
+from .model import ik as _ik
 from .station import Station, StationConfig
-
-L1, L2 = 0.4, 0.3
-
-
-def _ik(x: float, y: float) -> np.ndarray:
-    c2 = (x * x + y * y - L1 * L1 - L2 * L2) / (2 * L1 * L2)
-    q2 = math.acos(max(-1.0, min(1.0, c2)))
-    return np.array([math.atan2(y, x) - math.atan2(L2 * math.sin(q2), L1 + L2 * math.cos(q2)), q2])
 
 
 def bench_step(n: int = 5000) -> dict[str, float]:

@@ -18,6 +18,7 @@ Nothing here imports rclpy.
 
 from __future__ import annotations
 
+import math
 import os
 from pathlib import Path
 
@@ -30,6 +31,15 @@ TIP_SITE = "tip"
 MARKER_SITE = "marker"
 JR3_SITE = "jr3"
 JOINT_NAMES: tuple[str, str] = ("joint1", "joint2")
+L1, L2 = 0.4, 0.3  # [m] link lengths of the MJCF (Table I), joint 1 to joint 2 to tip centre
+
+
+def ik(x: float, y: float, elbow: float = 1.0) -> np.ndarray:
+    """[rad] (2,) joint angles putting the tip centre at base-frame (x, y) [m]; ``elbow`` is
+    the sign of q2 (+1: the paper's task). Out-of-reach points give the nearest stretch."""
+    c2 = (x * x + y * y - L1 * L1 - L2 * L2) / (2 * L1 * L2)
+    q2 = elbow * math.acos(max(-1.0, min(1.0, c2)))
+    return np.array([math.atan2(y, x) - math.atan2(L2 * math.sin(q2), L1 + L2 * math.cos(q2)), q2])
 
 
 def model_path(name: str = MODEL_FILE) -> Path:

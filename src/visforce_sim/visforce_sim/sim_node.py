@@ -129,6 +129,15 @@ PARAMS = [
     P("jr3.filter_cutoff_hz", 0.0, "JR3 2nd-order low-pass cutoff (0: off) [Hz]", 0.0, 450.0),
     P("lugre.enabled", True, "LuGre dynamic friction at both joints, eq. (29)"),
     P("contact.b_t", 2.0, "viscous tangential contact friction B_t [N*s/m]", 0.0, 1000.0),
+    P("contact.mu", 0.15, "Coulomb friction coefficient of the tip on the wall", 0.0, 2.0),
+    P(
+        "contact.coulomb",
+        "applied",
+        "Coulomb friction: applied (-mu lambda_n tanh(v_t/v_slip), frictionless MuJoCo "
+        "contact) or mujoco (MuJoCo's elliptic cone; lifts off when sliding under ~1 N)",
+        choices=("applied", "mujoco"),
+    ),
+    P("contact.v_slip", 0.002, "tanh speed of the applied Coulomb friction [m/s]", 1e-5, 1.0),
     P(
         "safe.damping",
         [2.0, 0.5],

@@ -80,12 +80,24 @@ class ContactParams:
     Attributes:
         b_t: [N s/m] viscous tangential contact friction b_t of B_t = b_t t t^T (>= 0).
         viscous_enabled: apply -J^T B_t J q_dot while in contact.
-        mu: Coulomb friction coefficient of the tip-wall pair (MuJoCo, elliptic cone).
+        mu: Coulomb friction coefficient of the tip-wall pair.
+        coulomb: how the Coulomb friction is simulated. ``"applied"`` (default): the
+            station applies -mu lambda_n tanh(v_t / v_slip) t at the tip, with lambda_n the
+            wall's normal force of the last physics step, and MuJoCo solves a frictionless
+            (condim 1) normal contact. ``"mujoco"``: MuJoCo's soft elliptic friction cone
+            (condim 3, the MJCF's solreffriction). MuJoCo's cone couples sliding into the
+            normal direction: a tip sliding at a few cm/s under less than about 1 N of push
+            lifts off the wall for single steps, every 4-8 ms (``visforce_sim.contact_check``
+            prints the counts), which no controller can hold; the applied model does not.
+        v_slip: [m/s] tanh regularisation speed of the applied Coulomb friction (> 0):
+            the friction reaches 76 % of mu lambda_n at v_slip and 99.5 % at 3 v_slip.
     """
 
     b_t: float = 2.0
     viscous_enabled: bool = True
     mu: float = 0.15
+    coulomb: str = "applied"
+    v_slip: float = 0.002
 
     def validate(self, prefix: str = "contact") -> None:
         """Raise ValueError naming the first out-of-range field."""
@@ -95,6 +107,12 @@ class ContactParams:
             raise ValueError(f"{prefix}.viscous_enabled must be a bool: {self.viscous_enabled!r}")
         if not (math.isfinite(self.mu) and 0 <= self.mu <= 2):
             raise ValueError(f"{prefix}.mu must be in [0, 2], got {self.mu!r}")
+        if self.coulomb not in ("applied", "mujoco"):
+            raise ValueError(
+                f"{prefix}.coulomb must be 'applied' or 'mujoco', got {self.coulomb!r}"
+            )
+        if not (math.isfinite(self.v_slip) and 1e-5 <= self.v_slip <= 1.0):
+            raise ValueError(f"{prefix}.v_slip must be in [1e-5, 1] m/s, got {self.v_slip!r}")
 
 
 @dataclass(frozen=True)
@@ -376,7 +394,15 @@ class Station:
             for i in range(m.npair)
             if {m.pair_geom1[i], m.pair_geom2[i]} == {self._tip_geom, self._wall_geom}
         ]
-        m.pair_friction[pair[0], :2] = cfg.contact.mu
+        self._applied_coulomb = cfg.contact.coulomb == "applied"
+        if self._applied_coulomb:  # frictionless normal contact; the station adds mu lambda_n
+            m.pair_dim[pair[0]] = 1
+            self._mu = float(cfg.contact.mu)
+        else:
+            m.pair_friction[pair[0], :2] = cfg.contact.mu
+            self._mu = 0.0
+        self._v_slip = float(cfg.contact.v_slip)
+        self._cf = np.zeros(6)
         m.actuator_ctrlrange[:] = np.column_stack([-np.array(cfg.tau_limit), cfg.tau_limit])
 
         self.lugre = LuGre(cfg.lugre)
@@ -389,7 +415,8 @@ class Station:
         self._jacp = np.zeros((3, m.nv))
         self._jt = np.zeros(m.nv)
         self._tangent_w = self.R_wb @ np.array([self.wall.tangent[0], self.wall.tangent[1], 0.0])
-        self._visc = 0.0  # [N] viscous tangential force on the tip along t, last step
+        self._visc = 0.0  # [N] applied tangential force on the tip along t (viscous and
+        # applied Coulomb), last step
         self._b_t = cfg.contact.b_t if cfg.contact.viscous_enabled else 0.0
         self._h = cfg.dt / cfg.n_substeps
         self._seed = int(seed)
@@ -522,13 +549,18 @@ class Station:
         for _ in range(self.cfg.n_substeps):
             F = self.lugre.step(d.qvel, h)
             np.negative(F, out=qfrc)
-            if b_t > 0.0 and d.ncon > 0:
-                # -J^T B_t J q_dot, B_t = b_t t t^T: J^T t (b_t t . J q_dot)
+            if (b_t > 0.0 or self._mu > 0.0) and d.ncon > 0:
+                # -J^T B_t J q_dot, B_t = b_t t t^T: J^T t (b_t t . J q_dot), eq. (1); and
+                # the regularised Coulomb force -mu lambda_n tanh(v_t / v_slip) along t
                 mujoco.mj_jacSite(m, d, self._jacp, None, self._tip_site)
                 np.dot(self._tangent_w, self._jacp, out=self._jt)
                 xd_t = float(self._jt @ d.qvel)
-                self._visc = -b_t * xd_t
-                qfrc += self._visc * self._jt
+                f_t = -b_t * xd_t
+                if self._mu > 0.0:
+                    mujoco.mj_contactForce(m, d, 0, self._cf)
+                    f_t -= self._mu * float(self._cf[0]) * math.tanh(xd_t / self._v_slip)
+                self._visc = f_t
+                qfrc += f_t * self._jt
             else:
                 self._visc = 0.0
             d.ctrl[:] = self._tau_applied
