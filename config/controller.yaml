@@ -35,8 +35,9 @@ controller:
     contact_on_samples: 20   # 20 ms: a touchdown impact (20-160 N for a few ms) must not switch the force law on (its Delta F kicks the probe off)
     contact_off_N: 0.2
     contact_off_samples: 50
-    min_contact_force_N: 1.0 # constrained phases track max(lambda_d, this + the next * |x_sd_dot|): at 0 N the probe floats off ...
-    contact_force_per_px_s: 0.02  # ... and sliding needs preload (the wall contact creeps open below ~1 N at 20-40 px/s) [N per px/s]
+    min_contact_force_N: 0.5 # constrained phases track max(lambda_d, this + the next * |x_sd_dot|): at lambda_d ~ 0 N (where the ramps start) the probe floats off
+    contact_force_per_px_s: 0.0   # sliding preload [N per px/s] (0: none needed on the sim's wall since its Coulomb friction is applied, see contact.coulomb)
+    engage_tau_s: 0.05       # force law on: lambda_d blends from the measured force over this time constant (a step from the free law's push to lambda_d springs the probe off) [s]
     seek_px: 0.3             # a constrained phase before contact: free law, target 0.3 px into the surface (1 px hits it fast and bounces, 2 px diverges)
     force_limit_N: 40.0      # above this for force_limit_samples steps: latched safe stop
     force_limit_samples: 20  # 20 ms: a touchdown impact (20-40 N for a few ms, GUIDE.md) is no overload

@@ -52,6 +52,26 @@ def _run_to_free(c: VisualForceController, q=Q0, f=None) -> float:
     return k * dt
 
 
+def _wall_reading(newtons: float, q=Q0) -> np.ndarray:
+    """JR3 force reading meaning ``newtons`` of normal force from the wall (surface normal
+    +x_b): f_wall = -R(q1 + q2) f_sensor."""
+    c12 = q[0] + q[1]
+    R = np.array([[math.cos(c12), -math.sin(c12)], [math.sin(c12), math.cos(c12)]])
+    return np.append(R.T @ np.array([-newtons, 0.0]), 0.0)
+
+
+def _pressed(c: VisualForceController, newtons: float) -> tuple[float, np.ndarray, np.ndarray]:
+    """INIT, then ``contact_on_samples`` steps pressed with ``newtons`` (contact detected);
+    returns (time of the last step, image position, the sensor reading)."""
+    t = _run_to_free(c)
+    x = c.model.image(Q0)
+    f_sensor = _wall_reading(newtons)
+    for _ in range(c.cfg.contact_on_samples):
+        t += 1e-3
+        c.step(t, Q0, f_sensor, _des(x))
+    return t, x, f_sensor
+
+
 def test_regressor_reproduces_rnea(regressor) -> None:
     import pinocchio as pin
 
@@ -107,10 +127,7 @@ def test_force_manifold_hand_calculation(regressor) -> None:
     c = _ctrl(regressor, gamma_F1=0.5, gamma_F2=0.2, kappa_F=20.0, min_contact_force_N=0.0)
     t = _run_to_free(c)
     x = c.model.image(Q0)
-    # a sensor reading that means 3 N of normal force from the wall: f_wall = -R f_sensor
-    c12 = Q0[0] + Q0[1]
-    R = np.array([[math.cos(c12), -math.sin(c12)], [math.sin(c12), math.cos(c12)]])
-    f_sensor = np.append(R.T @ np.array([-3.0, 0.0]), 0.0)
+    f_sensor = _wall_reading(3.0)
     for _ in range(c.cfg.contact_on_samples):  # contact is detected first (hysteresis)
         t += 1e-3
         assert c.step(t, Q0, f_sensor, _des(x)).phase in (PHASE_FREE, PHASE_CONTACT)
@@ -235,20 +252,30 @@ def test_estimated_model_is_off_by_the_configured_fraction() -> None:
 def test_contact_floor_grows_with_the_sliding_speed(regressor) -> None:
     """A constrained phase tracks max(lambda_d, min_contact_force_N + k |x_sd_dot|)."""
     c = _ctrl(regressor, min_contact_force_N=0.5, contact_force_per_px_s=0.05)
-    t = _run_to_free(c)
-    x = c.model.image(Q0)
-    c12 = Q0[0] + Q0[1]
-    R = np.array([[math.cos(c12), -math.sin(c12)], [math.sin(c12), math.cos(c12)]])
-    f_sensor = np.append(R.T @ np.array([-3.0, 0.0]), 0.0)  # 3 N from the wall
-    for _ in range(c.cfg.contact_on_samples):
-        t += 1e-3
-        c.step(t, Q0, f_sensor, _des(x))
+    t, x, f_sensor = _pressed(c, 3.0)
     for speed, lam_d, floor in ((0.0, 0.0, 0.5), (10.0, 0.0, 1.0), (10.0, 2.0, 2.0)):
         t += 1e-3
         des = Desired(x, np.array([0.0, speed]), np.zeros(2), lam_d, 0.0, True)
         out = c.step(t, Q0, f_sensor, des)
         assert out.phase == PHASE_CONSTRAINED
         assert out.delta_lambda == pytest.approx(3.0 - max(lam_d, floor), abs=1e-9)
+
+
+def test_force_law_engages_from_the_measured_force(regressor) -> None:
+    """engage_tau_s: lambda_d starts at the force the free law left and blends into the
+    designer's (a step would spring the probe off the wall)."""
+    c = _ctrl(regressor, min_contact_force_N=0.5, engage_tau_s=0.05)
+    t, x, f_sensor = _pressed(c, 3.0)
+    lam_ref = []
+    for k in range(251):
+        t += 1e-3
+        if k % 33 == 0:  # fresh camera frames: no HOLD
+            c.vision(t, x)
+        out = c.step(t, Q0, f_sensor, _des(x, constrained=True, lam=0.0))
+        assert out.phase == PHASE_CONSTRAINED
+        lam_ref.append(out.lambda_meas - out.delta_lambda)
+    w = np.exp(-np.arange(251) * 1e-3 / 0.05)
+    np.testing.assert_allclose(lam_ref, 3.0 * w + 0.5 * (1.0 - w), atol=1e-9)  # floor: 0.5 N
 
 
 def test_camera_corrects_the_model_velocity_within_its_cap(regressor) -> None:

@@ -48,11 +48,12 @@ Conventions (documented deviations from the paper's notation):
 
 * A constrained phase tracks max(lambda_d, ``min_contact_force_N`` + ``contact_force_per_px_s``
   |x_sd_dot|): at lambda_d = 0, where the paper's force ramps start, a stiff wall gives force
-  control nothing to hold on to and the probe floats off the surface; and a probe sliding
-  along the wall needs more preload the faster (and harder accelerating) it slides, or the
-  contact creeps open and chatters (in the simulated wall about 1 N at the task's 20-40 px/s,
-  even for an ideal task-space controller). Metrics still score against the designer's
-  lambda_d. No task times or values enter: the floor follows the desired image speed.
+  control nothing to hold on to and the probe floats off the surface (0 N: 671 steps without
+  contact in ``make compare``'s floor rows; 0.2 N: 13; 0.3 N: none). The speed term is for a
+  wall whose friction pushes a sliding probe off (MuJoCo's own friction cone does, see
+  ``visforce_sim.contact_check``); the simulated wall applies its Coulomb friction without that
+  artefact and needs none (default 0). Metrics still score against the designer's lambda_d.
+  No task times or values enter: the floor follows the desired image speed.
 
 Phases: INIT (zero the JR3 bias under a high-gain joint PD, theta_hat = 0), FREE (Q = I,
 J_phi = 0), CONTACT (contact detected with hysteresis in a free phase; the free law still
@@ -112,6 +113,9 @@ class ControllerConfig:
     contact_off_samples: int = 50  # ... for this many steps
     min_contact_force_N: float = 0.5  # constrained phases track max(lambda_d, this ...
     contact_force_per_px_s: float = 0.0  # ... + this * |x_sd_dot|) [N per px/s] (sliding)
+    engage_tau_s: float = (
+        0.0  # [s] force law on: lambda_d blends from the measured lambda (0: off)
+    )
     seek_px: float = 1.0  # constrained phase before contact: free law, target this far into it
     force_limit_N: float = 40.0  # stop above this normal force ...
     force_limit_samples: int = 20  # ... for this many steps (touchdown spikes are shorter)
@@ -152,6 +156,7 @@ class ControllerConfig:
         "force_limit_N": (0.1, 200.0),
         "min_contact_force_N": (0.0, 50.0),
         "contact_force_per_px_s": (0.0, 10.0),
+        "engage_tau_s": (0.0, 10.0),
         "seek_px": (0.0, 20.0),
         "force_limit_samples": (1, 10000),
         "stop_damping": (0.0, 100.0),
@@ -314,6 +319,7 @@ class VisualForceController:
         self._t0_F = 0.0
         self._dF = 0.0  # Delta F = int Delta lambda (14)
         self._S_F0 = 0.0
+        self._engage_lam = 0.0  # [N] measured lambda when the force law came on
         self._I_F = 0.0  # int S_F_delta (14)
         self._I_sgn_F = 0.0  # int sign(S_F_delta) (14)
         self._contact = False
@@ -531,6 +537,7 @@ class VisualForceController:
         constrained = des.constrained and self._contact
         if constrained and not self._constrained:  # t0 of the force manifold
             self._t0_F, self._dF, self._I_F, self._I_sgn_F, self._S_F0 = t, 0.0, 0.0, 0.0, 0.0
+            self._engage_lam = lam  # the contact force the free law left
         self._constrained = constrained
         if constrained:
             p0, p1 = n0 * j00 + n1 * j10, n0 * j01 + n1 * j11  # J_phi = n^T J_hat [m/rad]
@@ -545,6 +552,9 @@ class VisualForceController:
             # which grows with the desired sliding speed
             floor = c.min_contact_force_N + c.contact_force_per_px_s * math.hypot(vsd0, vsd1)
             lam_d = max(des.lambda_d, floor)
+            if c.engage_tau_s > 0.0:  # bumpless: blend from the force at t0 into lambda_d
+                w = math.exp(-(t - self._t0_F) / c.engage_tau_s)
+                lam_d = w * self._engage_lam + (1.0 - w) * lam_d
             d_lam = lam - lam_d
             self._dF += d_lam * dt
             S_Fd = self._S_F0 * math.exp(-c.kappa_F * (t - self._t0_F))
