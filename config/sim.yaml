@@ -25,6 +25,9 @@ sim:
       render_priority: 0          # SCHED_FIFO priority of the renderer process (0 = normal policy)
       latency_s: 0.02             # [s] capture-to-publication delay (header.stamp = capture);
                                   # the frame renders meanwhile, so physics never waits for it
+      max_in_flight: 1            # realtime: a capture while this many frames still render is
+                                  # skipped ("frame dropped"): a render queue only adds latency
+                                  # (4 deep: 120-140 ms, and the controller holds); lockstep waits
 
     jr3:
       noise_enabled: true

@@ -20,6 +20,7 @@ from __future__ import annotations
 import contextlib
 import multiprocessing as mp
 import os
+import select
 import signal
 import threading
 import time
@@ -86,7 +87,12 @@ class RenderJob:
     def result(self, timeout: float | None = None) -> np.ndarray:
         """The rendered frame (a copy), waiting up to ``timeout`` s; raises on failure."""
         if self._frame is None:
-            if not self._owner._poll(self.job, timeout):
+            try:
+                done = self._owner._poll(self.job, timeout)
+            except RuntimeError:  # the render process is gone: the job is, too
+                self._owner._discard(self.job)
+                raise
+            if not done:
                 raise TimeoutError(f"render job {self.job} not done within {timeout} s")
             self._frame = self._owner._collect(self)  # frees the slot
         return self._frame
@@ -109,6 +115,10 @@ class ProcessRenderer:
         self._proc.start()
         child.close()
         self._lock = threading.Lock()
+        # Connection.poll(0) builds a selector per call (~30 us): a standing poll object
+        # answers "anything to read?" in ~1 us, and the realtime sim asks every step
+        self._ready = select.poll()
+        self._ready.register(self._conn.fileno(), select.POLLIN)
         self._next_job = 0
         self._status: dict[int, str | None] = {}  # job -> None (pending) | "" (ok) | error
         if not self._conn.poll(60.0):
@@ -148,13 +158,20 @@ class ProcessRenderer:
             while self._status.get(job) is None:
                 left = None if deadline is None else max(0.0, deadline - time.monotonic())
                 try:
-                    if not self._conn.poll(left):
+                    if left == 0.0:
+                        if not self._ready.poll(0):
+                            return False
+                    elif not self._conn.poll(left):
                         return False
                     kind, done_job, err = self._conn.recv()
                 except (OSError, EOFError) as exc:  # the render process is gone
                     raise RuntimeError(f"render process gone ({exc})") from None
                 self._status[done_job] = "" if kind == "done" else (err or "render failed")
             return True
+
+    def _discard(self, job: int) -> None:
+        with self._lock:
+            self._status.pop(job, None)
 
     def _collect(self, job: RenderJob) -> np.ndarray:
         with self._lock:

@@ -44,7 +44,7 @@ from visforce_msgs.msg import ConstrainedGroundTruth, JointEffortCommand
 from visforce_sim.render_process import SLOTS, ProcessRenderer, RenderJob
 from visforce_sim.station import Station, StationConfig
 from visforce_sim.watchdog import Watchdog, WatchdogConfig
-from visforce_tools.node_main import executor_alive, run_node, spin
+from visforce_tools.node_main import executor_alive, run_node, spin, spin_for
 from visforce_tools.params import P, declare
 from visforce_tools.rt import set_fifo_priority
 
@@ -120,6 +120,14 @@ PARAMS = [
     P("camera.enabled", True, "render and publish camera frames"),
     P("camera.rate_hz", 30.0, "camera frame rate [Hz]", 1.0, 120.0),
     P("camera.latency_s", 0.02, "capture-to-publication delay [s]", 0.0, 0.5),
+    P(
+        "camera.max_in_flight",
+        1,
+        "frames being rendered at once; at a capture with this many in flight, realtime "
+        "skips the frame (a queue would only add latency) and lockstep waits",
+        1,
+        SLOTS,
+    ),
     P("jr3.noise_enabled", True, "Gaussian noise on the JR3 output"),
     P("jr3.force_noise_std", 0.05, "JR3 force noise std per axis [N]", 0.0, 10.0),
     P("jr3.torque_noise_std", 0.0025, "JR3 torque noise std per axis [N*m]", 0.0, 1.0),
@@ -261,8 +269,11 @@ class SimNode(Node):
         if self._renderer is not None and self._is_capture_step(self._k):
             latency = int(round(self.p["camera.latency_s"] / DT))
             try:
-                if self.lockstep and self._renderer.in_flight() >= SLOTS:
-                    self._pending[0][2].result(timeout=10.0)  # lockstep: wait, never drop
+                if self._renderer.in_flight() >= self.p["camera.max_in_flight"]:
+                    if not self.lockstep:  # realtime: the renderer is behind
+                        raise RuntimeError(f"{self._renderer.in_flight()} frames still rendering")
+                    if self._pending:  # lockstep: wait, never drop
+                        self._pending[0][2].result(timeout=10.0)
                 job = self._renderer.submit(self.station.render_qpos())
                 self._pending.append((self._k + latency, self._now_ns(), job))
             except RuntimeError as exc:  # realtime: the renderer is behind; or it is gone
@@ -522,7 +533,7 @@ class SimNode(Node):
         while executor_alive(executor) and not self._stopped:
             next_t += DT
             while (left := next_t - time.monotonic()) > 0 and executor_alive(executor):
-                executor.spin_once(timeout_sec=left)
+                spin_for(executor, left)
             now = time.monotonic()
             late = now - next_t
             if late > 0.1:  # hopelessly behind (process suspended?): resynchronise

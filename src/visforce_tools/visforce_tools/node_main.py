@@ -21,6 +21,7 @@ from rclpy.task import Future
 _STOP = threading.Event()  # set by the first SIGINT/SIGTERM
 DRAIN_S = 0.2  # [s] after a stop request: callbacks still served (inputs already received)
 SPIN_SLICE_S = 0.05  # [s] spin() reads the stop flag at least this often
+_NEVER = Future()  # never completes: spin_until_future_complete then runs to its timeout
 FLUSH_TIMEOUT_S = 1.5  # [s] within `visforce launch`'s 2 s between SIGINT and SIGTERM
 
 
@@ -88,11 +89,17 @@ def spin(executor: Executor) -> None:
     returns at the slice's end, when the stop flag and the context are read. (The
     EventsExecutor's own ``spin()``, rclpy 7.1.6, holds the GIL while it waits and never
     returns on a signal.)"""
-    never = Future()
     while not _STOP.is_set():
-        executor.spin_until_future_complete(never, timeout_sec=SPIN_SLICE_S)
+        executor.spin_until_future_complete(_NEVER, timeout_sec=SPIN_SLICE_S)
         if not executor_alive(executor):
             return
+
+
+def spin_for(executor: Executor, seconds: float) -> None:
+    """Dispatch events for up to ``seconds`` (returns then, or when the executor stops): one
+    ``spin_until_future_complete`` on a future that never completes, so the events are
+    dispatched in C++ as in :func:`spin` (a realtime loop's wait for its next deadline)."""
+    executor.spin_until_future_complete(_NEVER, timeout_sec=max(0.0, seconds))
 
 
 def request_stop() -> None:
