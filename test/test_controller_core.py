@@ -261,6 +261,25 @@ def test_contact_floor_grows_with_the_sliding_speed(regressor) -> None:
         assert out.delta_lambda == pytest.approx(3.0 - max(lam_d, floor), abs=1e-9)
 
 
+@pytest.mark.parametrize("t0", [0.0, 1.797e9])
+def test_jr3_bias_is_zeroed_on_any_clock(regressor, t0: float) -> None:
+    """INIT averages the JR3 for init_time_s from the first step, whether t is sim time from
+    0 (lockstep) or wall time since 1970 (realtime: the bias was never removed)."""
+    c = _ctrl(regressor)
+    bias = np.array([0.4, -0.7, 2.0])  # the sensor's offset plus the probe's weight
+    x = c.model.image(Q0)
+    n_init = 0
+    for k in range(400):
+        t = t0 + k * 1e-3
+        if k % 33 == 0:
+            c.vision(t, x)
+        out = c.step(t, Q0, bias, _des(x))
+        n_init += out.phase == PHASE_INIT
+    assert n_init == pytest.approx(c.cfg.init_time_s / 1e-3, abs=1)
+    assert out.phase != PHASE_INIT
+    assert out.lambda_meas == pytest.approx(0.0, abs=1e-6)  # the same reading now reads 0 N
+
+
 def test_force_law_engages_from_the_measured_force(regressor) -> None:
     """engage_tau_s: lambda_d starts at the force the free law left and blends into the
     designer's (a step would spring the probe off the wall)."""

@@ -309,6 +309,7 @@ class VisualForceController:
         self._t_offset = -math.inf  # capture time of the last offset
         self._t_vision = -math.inf
         self._q_hold: np.ndarray | None = None
+        self._t_first = 0.0  # [s] time of the first step
         self._bias_sum, self._bias_n = np.zeros(3), 0
         self._bias = np.zeros(3)
         self._t_start: float | None = None  # first step after INIT (visual t0)
@@ -380,15 +381,18 @@ class VisualForceController:
         qd = self._vel(qd_raw, self._qd)  # Euler + 2nd-order Butterworth (section X-A)
 
         if self._q_hold is None:
-            self._q_hold = q.copy()
+            self._q_hold, self._t_first = q.copy(), t
+        # INIT lasts init_time_s from the first step, on whatever clock t runs (sim time from
+        # 0 in lockstep, wall time since 1970 in realtime)
+        initialising = t - self._t_first < c.init_time_s
         lam = self._normal_force(q, np.asarray(f_sensor, float))
-        if self._flt is not None and t >= c.init_time_s:
+        if self._flt is not None and not initialising:
             lam = float(self._flt(np.array([lam]), self._lam_buf)[0])
         vision_age = t - self._t_vision
 
         # INIT: zero the JR3 under a high-gain PD hold (theta_hat = 0, section X)
-        if t < c.init_time_s or self._offset is None or des is None or not des.active:
-            if t < c.init_time_s:
+        if initialising or self._offset is None or des is None or not des.active:
+            if initialising:
                 self._bias_sum += f_sensor
                 self._bias_n += 1
                 self._bias = self._bias_sum / self._bias_n
