@@ -489,6 +489,25 @@ def test_watchdog() -> None:
     assert wd2.state == Watchdog.TIMEOUT and wd2.timeouts == 1
 
 
+def test_watchdog_times_the_silence_from_the_unanswered_state() -> None:
+    """With states reported (the realtime sim), the timeout runs from the first state no
+    command has followed: the sim's own lateness is not the controller's silence."""
+    wd = Watchdog(WatchdogConfig(timeout=0.005))
+    qd, names = np.zeros(2), ["joint1", "joint2"]
+    wd.state_sent(0.000)
+    assert wd.command(names, [0.3, -0.2], 0.0007)
+    # the sim stalls 6 ms after the answer: no state sent, so nothing is overdue
+    np.testing.assert_allclose(wd.torque(0.0067, qd), [0.3, -0.2])
+    assert wd.state == WatchdogState.OK and wd.timeouts == 0
+    wd.state_sent(0.0068)  # this one is never answered
+    wd.state_sent(0.0078)  # (a later state does not restart the clock)
+    np.testing.assert_allclose(wd.torque(0.0117, qd), [0.3, -0.2])  # 4.9 ms: still OK
+    np.testing.assert_allclose(wd.torque(0.0119, qd), [0.0, 0.0])  # 5.1 ms: safe torque
+    assert wd.state == WatchdogState.TIMEOUT and wd.timeouts == 1
+    assert "answering the state sent 0.0051 s ago" in wd.last_reason
+    assert wd.command(names, [0.1, 0.1], 0.012) and wd.state == WatchdogState.OK
+
+
 # ------------------------------------------------------------------------------ determinism
 def _run(seed: int) -> tuple[np.ndarray, np.ndarray]:
     st = Station(StationConfig(), seed=seed)

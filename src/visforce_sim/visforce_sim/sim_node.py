@@ -317,17 +317,19 @@ class SimNode(Node):
         if self.lockstep:
             self._clock_msg.clock = stamp
             self.pub_clock.publish(self._clock_msg)
-        q, qd, tau = self.station.joint_state()
-        js = self._js
-        js.header.stamp = stamp
-        js.position, js.velocity, js.effort = q.tolist(), qd.tolist(), tau.tolist()
-        self.pub_js.publish(js)
+        # the wrench first: a realtime controller answers each joint state as it arrives,
+        # with the latest wrench, which is then the same step's
         f, t = self.station.wrench()
         w = self._w
         w.header.stamp = stamp
         w.wrench.force.x, w.wrench.force.y, w.wrench.force.z = f.tolist()
         w.wrench.torque.x, w.wrench.torque.y, w.wrench.torque.z = t.tolist()
         self.pub_wrench.publish(w)
+        q, qd, tau = self.station.joint_state()
+        js = self._js
+        js.header.stamp = stamp
+        js.position, js.velocity, js.effort = q.tolist(), qd.tolist(), tau.tolist()
+        self.pub_js.publish(js)
         if self.p["publish_ground_truth"]:
             self.pub_gt.publish(self._ground_truth_msg(stamp))
 
@@ -529,6 +531,7 @@ class SimNode(Node):
             return
         self._realtime_start(executor)
         self._publish_state()  # state 0, now that every subscriber is matched
+        self.watchdog.state_sent(time.monotonic())
         next_t = time.monotonic()
         while executor_alive(executor) and not self._stopped:
             next_t += DT
@@ -546,6 +549,7 @@ class SimNode(Node):
                     f"{self.watchdog.reason}: applying the safe torque", throttle_duration_sec=1.0
                 )
             self._step(tau)
+            self.watchdog.state_sent(time.monotonic())  # the silence is timed from here
             self.lateness.append(max(0.0, late))
             if len(self.lateness) >= 200_000:
                 del self.lateness[:100_000]

@@ -8,7 +8,10 @@ A command (joint names, efforts) is REJECTED when
   - any effort is NaN or infinite (or not a number).
 A rejected command is never applied: the safe torque is, until the next valid command.
 When no valid command arrived for longer than ``timeout`` the state is TIMEOUT and the safe
-torque is applied too. Safe torque = zero plus damping, tau = -k_d q_dot, saturated at the
+torque is applied too. A caller that reports the states it sends for an answer
+(:meth:`Watchdog.state_sent`) times the silence from the first state no command has followed
+yet: a caller that was late itself (no state sent) does not count its own delay against the
+controller. Safe torque = zero plus damping, tau = -k_d q_dot, saturated at the
 joint torque limits (k_d default 2.0 / 0.5 N m s/rad: a time constant of about 0.1 s on each
 joint).
 
@@ -124,6 +127,8 @@ class Watchdog:
         self.last_reason = ""
         self._have_cmd = False
         self._last_time = now
+        self._asked_since: float | None = None  # first state sent after the last command
+        self._tracking = False  # state_sent() was called: time the silence from the states
         self._cmd[:] = 0.0
 
     def validate(
@@ -171,6 +176,7 @@ class Watchdog:
         self._cmd[:] = eff
         self._have_cmd = True
         self._last_time = float(now)
+        self._asked_since = None
         self.state = WatchdogState.OK
         self.last_reason = ""
         return True
@@ -217,8 +223,29 @@ class Watchdog:
         np.clip(self._safe, -self._lim, self._lim, out=self._safe)
         return self._safe.copy()
 
+    def state_sent(self, now: float) -> None:
+        """A state that a command should answer was sent at ``now``. From the first call on,
+        the timeout runs from the first state sent since the last valid command."""
+        self._tracking = True
+        if self._asked_since is None:
+            self._asked_since = float(now)
+
     def check_timeout(self, now: float) -> WatchdogState:
         """Update the state for time ``now`` (OK -> TIMEOUT counts one timeout)."""
+        if self._tracking:
+            since = self._asked_since
+            if (
+                self.state == WatchdogState.OK
+                and since is not None
+                and now - since > self.config.timeout
+            ):
+                self.state = WatchdogState.TIMEOUT
+                self.timeouts += 1
+                self.last_reason = (
+                    f"timeout: no valid command answering the state sent {now - since:.4f} s "
+                    f"ago (> {self.config.timeout:g} s)"
+                )
+            return self.state
         if self._last_time is None:
             self._last_time = float(now)  # the watch starts at the first look
         elif self.state == WatchdogState.OK and now - self._last_time > self.config.timeout:
