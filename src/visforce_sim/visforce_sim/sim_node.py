@@ -20,10 +20,14 @@ Clocks (parameter ``clock_mode``):
             again (an answer to any of the last 50 states resumes lockstep), so a dead
             controller never hangs it.
   realtime  the sim steps on absolute 1 ms wall-clock deadlines and holds the last command
-            (zero-order hold); no valid command for ``realtime.command_timeout_s`` -> safe torque.
-Rendering runs on its own thread with its own MjData, so it never stalls the physics; in
-lockstep the frame is published ``camera.latency_s`` after capture, waiting for the render if
-needed (deterministic); in realtime as soon as it is rendered and the latency has passed.
+            (zero-order hold); no valid command for ``realtime.command_timeout_s`` after the
+            first state no command has followed yet -> safe torque (the sim's own lateness is
+            not counted against the controller).
+Rendering runs in a process of its own (``render_process``), so it never stalls the physics;
+at most ``camera.max_in_flight`` frames render at once. In lockstep the frame is published
+``camera.latency_s`` after capture, waiting for the render if needed (deterministic); in
+realtime as soon as it is rendered and the latency has passed, and a capture while the
+renderer is still busy is skipped (a queue would only add latency).
 """
 
 from __future__ import annotations

@@ -232,27 +232,22 @@ class Watchdog:
 
     def check_timeout(self, now: float) -> WatchdogState:
         """Update the state for time ``now`` (OK -> TIMEOUT counts one timeout)."""
-        if self._tracking:
-            since = self._asked_since
-            if (
-                self.state == WatchdogState.OK
-                and since is not None
-                and now - since > self.config.timeout
-            ):
-                self.state = WatchdogState.TIMEOUT
-                self.timeouts += 1
-                self.last_reason = (
-                    f"timeout: no valid command answering the state sent {now - since:.4f} s "
-                    f"ago (> {self.config.timeout:g} s)"
-                )
-            return self.state
-        if self._last_time is None:
-            self._last_time = float(now)  # the watch starts at the first look
-        elif self.state == WatchdogState.OK and now - self._last_time > self.config.timeout:
+        if self._tracking:  # silence timed from the first unanswered state
+            since, what = self._asked_since, "answering the state sent"
+        else:  # silence timed from the last valid command
+            if self._last_time is None:
+                self._last_time = float(now)  # the watch starts at the first look
+            since, what = self._last_time, "for"
+        if (
+            self.state == WatchdogState.OK
+            and since is not None
+            and now - since > self.config.timeout
+        ):
             self.state = WatchdogState.TIMEOUT
             self.timeouts += 1
+            ago = " ago" if self._tracking else ""
             self.last_reason = (
-                f"timeout: no valid command for {now - self._last_time:.4f} s "
+                f"timeout: no valid command {what} {now - since:.4f} s{ago} "
                 f"(> {self.config.timeout:g} s)"
             )
         return self.state
