@@ -54,4 +54,4 @@ reproduce-sipvs: bootstrap
 bench: bootstrap
 	@$(ENV) visforce run visforce_sim sim_bench && visforce run visforce_vision tracker_bench \
 	  && visforce run visforce_control controller_bench && visforce run visforce_control servo_bench \
-	  && visforce run visforce_tools ipc_bench
+	  && visforce run visforce_tools ipc_bench && visforce run visforce_sim contact_check

@@ -48,12 +48,18 @@ Conventions (documented deviations from the paper's notation):
 
 * A constrained phase tracks max(lambda_d, ``min_contact_force_N`` + ``contact_force_per_px_s``
   |x_sd_dot|): at lambda_d = 0, where the paper's force ramps start, a stiff wall gives force
-  control nothing to hold on to and the probe floats off the surface (0 N: 671 steps without
-  contact in ``make compare``'s floor rows; 0.2 N: 13; 0.3 N: none). The speed term is for a
-  wall whose friction pushes a sliding probe off (MuJoCo's own friction cone does, see
-  ``visforce_sim.contact_check``); the simulated wall applies its Coulomb friction without that
-  artefact and needs none (default 0). Metrics still score against the designer's lambda_d.
-  No task times or values enter: the floor follows the desired image speed.
+  control nothing to hold on to and the probe floats off the surface (``make compare``'s 20
+  random draws with a 0 N floor: 316 steps without contact on average, 2451 at worst; with
+  0.5 N: none). The speed term is for a wall whose friction pushes a sliding probe off
+  (MuJoCo's own friction cone does, see ``visforce_sim.contact_check``); the simulated wall
+  applies its Coulomb friction without that artefact and needs none (default 0). Metrics
+  still score against the designer's lambda_d. No task times or values enter: the floor
+  follows the desired image speed.
+* Bumpless engagement (``engage_tau_s`` > 0): when the force terms come on (t0), the tracked
+  force starts at the measured lambda(t0) and blends into the one above,
+  w lambda(t0) + (1 - w) lambda_d with w = exp(-(t - t0) / engage_tau_s). The free law leaves
+  the probe pressing with whatever its integrators built up (up to 7 N in the short task);
+  a step from there to lambda_d springs it off the wall (206 steps without contact).
 
 Phases: INIT (zero the JR3 bias under a high-gain joint PD, theta_hat = 0), FREE (Q = I,
 J_phi = 0), CONTACT (contact detected with hysteresis in a free phase; the free law still
