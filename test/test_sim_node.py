@@ -1,4 +1,4 @@
-"""Node tests of the sim in lockstep: rates, stamps, watchdog, determinism."""
+"""Node tests of the sim: rates, stamps, watchdog, determinism, the renderer and its skips."""
 
 from __future__ import annotations
 
@@ -8,6 +8,7 @@ import signal
 import threading
 import time
 
+import numpy as np
 import pytest
 from geometry_msgs.msg import WrenchStamped
 from rclpy.qos import QoSProfile, ReliabilityPolicy
@@ -269,3 +270,67 @@ def test_realtime_start_waits_for_the_graph(ros, root) -> None:
     assert len(got) == 501, f"{len(got)} of the 501 states of 0.5 s (state 0 included)"
     assert len(truth.wait(501, 5.0)) == 501
     assert proc.poll() is None
+
+
+class _FakeRenderer:
+    """Stands in for the render process: ``busy`` frames in flight, jobs recorded."""
+
+    def __init__(self, busy: int) -> None:
+        self.busy, self.submitted, self.waited = busy, 0, 0
+
+    def in_flight(self) -> int:
+        return self.busy
+
+    def submit(self, qpos):
+        self.submitted += 1
+        owner = self
+
+        class Job:
+            def result(self, timeout=None):
+                owner.waited += 1
+                owner.busy = 0
+                return np.zeros((480, 640, 3), np.uint8)
+
+            def done(self) -> bool:
+                return False
+
+        return Job()
+
+    def close(self) -> None:
+        pass
+
+
+@pytest.mark.node
+@pytest.mark.timeout(60)
+@pytest.mark.parametrize("clock", ["realtime", "lockstep"])
+def test_a_capture_while_the_renderer_is_busy(ros, clock) -> None:
+    """camera.max_in_flight: at a capture with that many frames still rendering, realtime
+    skips the frame (a queue would only add latency) and lockstep waits for the oldest."""
+    from rclpy.parameter import Parameter
+
+    from visforce_sim.sim_node import SimNode
+
+    node = ros.add(
+        SimNode(
+            context=ros.context,
+            parameter_overrides=[
+                Parameter("clock_mode", value=clock),
+                Parameter("camera.enabled", value=False),
+                Parameter("camera.max_in_flight", value=1),
+                # 50 ms: the frame of step 0 is still due (step 50) at the capture of step 34
+                Parameter("camera.latency_s", value=0.05),
+            ],
+        )
+    )
+    fake = _FakeRenderer(busy=0)
+    node._renderer = fake
+    node._step(np.zeros(2))  # step 0 captures: nothing in flight, submitted
+    assert (fake.submitted, node.frames_dropped) == (1, 0)
+    fake.busy = 1  # that frame still renders at the next capture (step 34 at 30 Hz)
+    while not node._is_capture_step(node._k):
+        node._step(np.zeros(2))
+    node._step(np.zeros(2))
+    if clock == "realtime":
+        assert (fake.submitted, fake.waited, node.frames_dropped) == (1, 0, 1)
+    else:
+        assert (fake.submitted, fake.waited, node.frames_dropped) == (2, 1, 0)
