@@ -119,9 +119,7 @@ class ControllerConfig:
     contact_off_samples: int = 50  # ... for this many steps
     min_contact_force_N: float = 0.5  # constrained phases track max(lambda_d, this ...
     contact_force_per_px_s: float = 0.0  # ... + this * |x_sd_dot|) [N per px/s] (sliding)
-    engage_tau_s: float = (
-        0.0  # [s] force law on: lambda_d blends from the measured lambda (0: off)
-    )
+    engage_tau_s: float = 0.0  # [s] force law on: lambda_d starts at lambda (0: off)
     seek_px: float = 1.0  # constrained phase before contact: free law, target this far into it
     force_limit_N: float = 40.0  # stop above this normal force ...
     force_limit_samples: int = 20  # ... for this many steps (touchdown spikes are shorter)

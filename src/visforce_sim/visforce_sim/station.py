@@ -394,8 +394,7 @@ class Station:
             for i in range(m.npair)
             if {m.pair_geom1[i], m.pair_geom2[i]} == {self._tip_geom, self._wall_geom}
         ]
-        self._applied_coulomb = cfg.contact.coulomb == "applied"
-        if self._applied_coulomb:  # frictionless normal contact; the station adds mu lambda_n
+        if cfg.contact.coulomb == "applied":  # frictionless contact; the station adds mu lambda_n
             m.pair_dim[pair[0]] = 1
             self._mu = float(cfg.contact.mu)
         else:
@@ -415,7 +414,7 @@ class Station:
         self._jacp = np.zeros((3, m.nv))
         self._jt = np.zeros(m.nv)
         self._tangent_w = self.R_wb @ np.array([self.wall.tangent[0], self.wall.tangent[1], 0.0])
-        self._visc = 0.0  # [N] applied tangential force on the tip along t (viscous and
+        self._f_t = 0.0  # [N] tangential force applied on the tip along t (viscous and
         # applied Coulomb), last step
         self._b_t = cfg.contact.b_t if cfg.contact.viscous_enabled else 0.0
         self._h = cfg.dt / cfg.n_substeps
@@ -516,7 +515,7 @@ class Station:
         self.jr3.measure(d.sensordata)
         self._tau_applied[:] = 0.0
         self._saturated[:] = False
-        self._visc = 0.0
+        self._f_t = 0.0
         self.k = 0
 
     @staticmethod
@@ -559,10 +558,10 @@ class Station:
                 if self._mu > 0.0:
                     mujoco.mj_contactForce(m, d, 0, self._cf)
                     f_t -= self._mu * float(self._cf[0]) * math.tanh(xd_t / self._v_slip)
-                self._visc = f_t
+                self._f_t = f_t
                 qfrc += f_t * self._jt
             else:
-                self._visc = 0.0
+                self._f_t = 0.0
             d.ctrl[:] = self._tau_applied
             d.qfrc_applied[:] = qfrc
             mujoco.mj_step2(m, d)
@@ -617,7 +616,7 @@ class Station:
             f_tip_w = -f_on_2 if con.geom[0] == self._tip_geom else f_on_2
             fn = float(cf[0])
             pen = max(0.0, -float(con.dist))
-        f_tip_w = f_tip_w + self._visc * self._tangent_w
+        f_tip_w = f_tip_w + self._f_t * self._tangent_w
         f_tip_b = self.R_wb.T @ f_tip_w
         n3 = np.array([self.wall.normal[0], self.wall.normal[1], 0.0])
         if in_contact:
