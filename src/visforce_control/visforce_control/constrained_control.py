@@ -58,8 +58,9 @@ Conventions (documented deviations from the paper's notation):
 * Bumpless engagement (``engage_tau_s`` > 0): when the force terms come on (t0), the tracked
   force starts at the measured lambda(t0) and blends into the one above,
   w lambda(t0) + (1 - w) lambda_d with w = exp(-(t - t0) / engage_tau_s). The free law leaves
-  the probe pressing with whatever its integrators built up (up to 7 N in the short task);
-  a step from there to lambda_d springs it off the wall (206 steps without contact).
+  the probe pressing with whatever its integrators built up (up to 7 N in
+  ``config/tasks/short_constrained.yaml``); a step from there to lambda_d springs it off the
+  wall (206 steps without contact in ``episode.run_episode`` of that task, engage_tau_s 0).
 
 Phases: INIT (zero the JR3 bias under a high-gain joint PD, theta_hat = 0), FREE (Q = I,
 J_phi = 0), CONTACT (contact detected with hysteresis in a free phase; the free law still

@@ -318,6 +318,8 @@ class SimNode(Node):
         self._state_stamp = (stamp.sec, stamp.nanosec)
         self._answered = False
         self._state_wall = time.monotonic()
+        if not self.lockstep:  # the watchdog times a silent controller from this state on
+            self.watchdog.state_sent(self._state_wall)
         if self.lockstep:
             self._clock_msg.clock = stamp
             self.pub_clock.publish(self._clock_msg)
@@ -535,7 +537,6 @@ class SimNode(Node):
             return
         self._realtime_start(executor)
         self._publish_state()  # state 0, now that every subscriber is matched
-        self.watchdog.state_sent(time.monotonic())
         next_t = time.monotonic()
         while executor_alive(executor) and not self._stopped:
             next_t += DT
@@ -553,7 +554,6 @@ class SimNode(Node):
                     f"{self.watchdog.reason}: applying the safe torque", throttle_duration_sec=1.0
                 )
             self._step(tau)
-            self.watchdog.state_sent(time.monotonic())  # the silence is timed from here
             self.lateness.append(max(0.0, late))
             if len(self.lateness) >= 200_000:
                 del self.lateness[:100_000]
