@@ -92,31 +92,42 @@ def test_every_registered_component_is_a_node_class() -> None:
 
 @pytest.mark.node
 @pytest.mark.timeout(60)
-def test_container_runs_components_that_talk_over_topics(ros: RosTestEnv, tmp_path) -> None:
+@pytest.mark.parametrize("intra", [False, True], ids=["dds", "intra-process"])
+def test_container_runs_components_that_talk_over_topics(
+    ros: RosTestEnv, tmp_path, intra: bool
+) -> None:
     from std_msgs.msg import Int64, String
 
     params = tmp_path / "p.yaml"
     params.write_text("talker:\n  ros__parameters:\n    message: composed\n")
     probe = ros.node("probe")
-    words = Collector(probe, String, "/words")
+    # with intra-process delivery, nobody outside listens to /words: it stays in the process
+    words = None if intra else Collector(probe, String, "/words")
     heard = Collector(probe, Int64, "/ear/heard")
     cmd = [*VISFORCE, "run", "visforce_tools", "container", "--ros-args", "-r", "__node:=box"]
     cmd += ["-p", "components:=['visforce_tools::Talker', 'ear=visforce_tools::Listener']"]
     cmd += ["-p", "talker.rate_hz:=50.0", "-p", "ear.unknown:=1", "-p", "nobody.x:=2"]
     cmd += ["--params-file", str(params), "-r", "chatter:=/words", "-r", "heard:=/ear/heard"]
+    cmd += ["-p", f"use_intra_process_comms:={str(intra).lower()}"]
     proc = ros.start(cmd)
-    msgs = words.wait(5, timeout=30)
-    assert len(msgs) >= 5
-    assert msgs[0].data.startswith("composed ")  # the params file reached the component
+    if words is not None:
+        msgs = words.wait(5, timeout=30)
+        assert len(msgs) >= 5
+        assert msgs[0].data.startswith("composed ")  # the params file reached the component
     # the renamed listener heard the talker inside the process, through the remapped topic
-    assert wait_for(lambda: len(heard) >= 3, 20)
+    assert wait_for(lambda: len(heard) >= 3, 30)
     names = probe.get_node_names_and_namespaces()
     assert {("box", "/"), ("talker", "/"), ("ear", "/")} <= set(names)
     code = ros.stop(proc, signal.SIGINT, timeout=10.0)
     text = proc.stdout.read()
     assert code == 0, text
     assert "parameter 'nobody.x' names no component" in text
-    assert re.search(r"running 2 components in one process: talker .*ear ", text), text
+    assert "first message: 'composed " in text  # the listener's, whichever way it came
+    how = "; intra-process delivery on" if intra else ""
+    assert re.search(rf"running 2 components in one process{how}: talker .*ear ", text), text
+    if intra:
+        m = re.search(r"intra-process: (\d+) messages delivered inside the process", text)
+        assert m and int(m.group(1)) >= 3, text
 
 
 @pytest.mark.node
@@ -144,6 +155,7 @@ def test_ipc_bench_measures_every_layout(ros: RosTestEnv) -> None:
     assert out.returncode == 0, out.stderr
     rows = re.findall(r"^(.+?): +([\d.]+) us wall, +([\d.]+) us CPU per message", out.stdout, re.M)
     assert [r[0].strip() for r in rows] == [
+        "one process, intra-process",
         "one process, EventsExecutor",
         "two processes, EventsExecutor",
         "two processes, SingleThreadedExecutor",

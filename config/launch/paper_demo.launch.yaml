@@ -14,6 +14,7 @@ launch:
 - arg: {name: seed, default: "0", description: "sim noise seed"}
 - arg: {name: task, default: "", description: "task file (empty: the paper's task)"}
 - arg: {name: config, default: "$(find-pkg-share visforce_tools)/config", description: "parameter files"}
+- arg: {name: intra, default: "true", description: "with compose: messages between the components skip DDS (visforce_tools.intra)"}
 - arg: {name: compose, default: "true", description: "recorder, designer, controller and sim in one process (visforce_tools container)"}
 # the sim's first step waits for every subscriber of the topics published from that step on
 # (the recorder's above all); /clock only exists on the lockstep clock
@@ -38,6 +39,7 @@ launch:
       - "visforce_control::DesignerNode"
       - "visforce_control::ControllerNode"
       - "visforce_sim::SimNode"
+    - {name: use_intra_process_comms, value: $(var intra)}
     - {name: recorder.all, value: true}
     # /clock is not recorded: every message carries its step's stamp, and a replay makes
     # /clock from the bag time (visforce bag play ... -p clock_hz:=1000.0)

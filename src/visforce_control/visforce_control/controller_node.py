@@ -145,8 +145,7 @@ class ControllerNode(Node):
         self._hold = False
         self.pub_hold.publish(Bool(data=False))
         self.create_service(Trigger, "controller/reset", self._on_reset)
-        self._cmd = JointEffortCommand(name=list(self.p["joint_names"]))
-        self._state = VisualForceControllerState()
+        self._joint_names = list(self.p["joint_names"])
         self._reset_buffers()
         self.lateness: list[float] = []
         if self.lockstep:
@@ -312,11 +311,13 @@ class ControllerNode(Node):
                 s = extrapolate(sample_of(traj), t - _ns(traj.header.stamp) / NS)
                 des = Desired.from_sample(s)
         out = self.ctrl.step(t, np.asarray(js.position, float), force, des)
-        cmd = self._cmd
+        # new messages per publish: in a container with intra-process delivery
+        # (visforce_tools.intra) the subscribers get the very objects
+        cmd = JointEffortCommand(name=self._joint_names)
         cmd.header.stamp = js.header.stamp
         cmd.effort = out.tau.tolist()
         self.pub_cmd.publish(cmd)
-        m = self._state  # reused: the 1 kHz path builds no message
+        m = VisualForceControllerState()
         m.header.stamp = js.header.stamp
         m.phase, m.theorem = out.phase, int(self.p["theorem"])
         m.x_s, m.x_s_dot, m.delta_x_s, m.delta_x_s_dot = (

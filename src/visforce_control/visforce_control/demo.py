@@ -2,6 +2,7 @@
 
     python -m visforce_control.demo [--clock lockstep|realtime] [--out runs] [--theorem 2]
                                     [--duration 12.5] [--seed 0] [--compose auto|true|false]
+                                    [--intra true|false]
 
 Runs ``config/launch/paper_demo.launch.yaml`` with ``visforce launch`` (sim, tracker,
 designer, controller, recorder; with ``--compose`` true, the default in lockstep, the four
@@ -44,6 +45,12 @@ def main(argv: list[str] | None = None) -> int:
         default="auto",
         help="the 1 kHz nodes in one process (auto: in lockstep only)",
     )
+    ap.add_argument(
+        "--intra",
+        choices=("true", "false"),
+        default="true",
+        help="composed: messages between the nodes skip DDS (visforce_tools.intra)",
+    )
     ap.add_argument("--out", default="runs")
     ap.add_argument("--theorem", type=int, choices=(1, 2), default=2)
     ap.add_argument("--duration", type=float, default=12.5)
@@ -73,6 +80,7 @@ def main(argv: list[str] | None = None) -> int:
         # auto: in lockstep the 1 kHz nodes share one process (the speed of the run); in
         # realtime each node has a process and its own SCHED_FIFO priority
         f"compose:={compose}",
+        f"intra:={args.intra}",
     ]
     print(f"[demo] {args.clock} run of the paper's task (Theorem {args.theorem}) -> {run}")
     log = open(run / "launch.log", "w")  # noqa: SIM115 - closed below, after the stream ends
@@ -126,7 +134,12 @@ def main(argv: list[str] | None = None) -> int:
         return 1
     from visforce_control.reports import constrained_task
 
-    extra = {"clock": args.clock, "theorem": args.theorem, "compose": compose == "true"}
+    extra = {
+        "clock": args.clock,
+        "theorem": args.theorem,
+        "compose": compose == "true",
+        "intra_process": compose == "true" and args.intra == "true",
+    }
     if sim_cpu is not None:  # the sim's process: the whole station when composed
         extra["sim_process_cpu_ms_per_step"] = sim_cpu
     if lateness is not None:

@@ -163,8 +163,6 @@ class DesignerNode(Node):
             ),
         )
         self.create_service(LoadTask, "~/load_task", self._on_load_task)
-        self._msg = VisualForceTrajectory()
-        self._msg.header.frame_id = str(self.p["frame_id"])
 
         path = str(self.p["task_file"]) or default_task_file()
         self._load_file(path)
@@ -185,8 +183,6 @@ class DesignerNode(Node):
             self.limits({**self.p, **changed}).validate()
         except ValueError as exc:
             return str(exc)
-        if "frame_id" in changed:
-            self._msg.header.frame_id = str(changed["frame_id"])
         return None
 
     def limits(self, p: dict[str, Any] | None = None) -> Limits:
@@ -387,8 +383,8 @@ class DesignerNode(Node):
                 sample = sample._replace(x_sd_dot=_ZERO2, x_sd_ddot=_ZERO2, lambda_d_dot=0.0)
             self._log_progress(traj, sample)
         self.last_sample = sample
-        m = self._msg
-        m.header.stamp = stamp
+        m = VisualForceTrajectory()  # a new one per publish (visforce_tools.intra)
+        m.header.stamp, m.header.frame_id = stamp, str(self.p["frame_id"])
         m.phase = sample.phase
         m.task_name = self.traj.task.name if self.traj is not None else ""
         m.t_task = self.t_ns * 1e-9 if traj is not None else 0.0

@@ -31,10 +31,9 @@ class EchoController(Node):
         qos = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
         self.pub = self.create_publisher(JointEffortCommand, "joint_effort_cmd", qos)
         self.create_subscription(JointState, "joint_states", self._on_state, qos)
-        self._cmd = JointEffortCommand()
 
     def _on_state(self, js: JointState) -> None:
-        cmd = self._cmd
+        cmd = JointEffortCommand()  # a new one per publish (visforce_tools.intra)
         cmd.header.stamp = js.header.stamp
         cmd.name = list(js.name)
         d = self.p["damping"]

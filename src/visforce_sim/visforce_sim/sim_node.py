@@ -191,13 +191,9 @@ class SimNode(Node):
         )
         self.create_service(Trigger, "sim/reset", self._on_reset)
 
-        # reusable messages (the 1 kHz path allocates little)
-        self._clock_msg = Clock()
-        self._js = JointState(name=list(self.station.joint_names))
-        self._w = WrenchStamped()
-        self._w.header.frame_id = "jr3"
-        self._gt = ConstrainedGroundTruth()
-        self._gt.header.frame_id = "base"
+        # a new message per publish: inside a container with intra-process delivery
+        # (visforce_tools.intra) the subscribers get the very object
+        self._joint_names = list(self.station.joint_names)
 
         self._renderer = ProcessRenderer(self._station_cfg) if self.p["camera.enabled"] else None
         # realtime only: in lockstep a FIFO sim gains nothing and starves the recorder
@@ -210,7 +206,6 @@ class SimNode(Node):
             )
             if problem:
                 self.get_logger().warn(f"camera.render_priority: {problem}")
-        self._info = self._camera_info_msg()
         self.lateness: list[float] = []  # realtime: lateness of each step [s]
         self.frames_dropped = 0
 
@@ -321,18 +316,17 @@ class SimNode(Node):
         if not self.lockstep:  # the watchdog times a silent controller from this state on
             self.watchdog.state_sent(self._state_wall)
         if self.lockstep:
-            self._clock_msg.clock = stamp
-            self.pub_clock.publish(self._clock_msg)
+            self.pub_clock.publish(Clock(clock=stamp))
         # the wrench first: a realtime controller answers each joint state as it arrives,
         # with the latest wrench, which is then the same step's
         f, t = self.station.wrench()
-        w = self._w
-        w.header.stamp = stamp
+        w = WrenchStamped()
+        w.header.stamp, w.header.frame_id = stamp, "jr3"
         w.wrench.force.x, w.wrench.force.y, w.wrench.force.z = f.tolist()
         w.wrench.torque.x, w.wrench.torque.y, w.wrench.torque.z = t.tolist()
         self.pub_wrench.publish(w)
         q, qd, tau = self.station.joint_state()
-        js = self._js
+        js = JointState(name=self._joint_names)
         js.header.stamp = stamp
         js.position, js.velocity, js.effort = q.tolist(), qd.tolist(), tau.tolist()
         self.pub_js.publish(js)
@@ -341,8 +335,8 @@ class SimNode(Node):
 
     def _ground_truth_msg(self, stamp: Time) -> ConstrainedGroundTruth:
         g = self.station.ground_truth()
-        m = self._gt  # fixed-size fields take the numpy arrays as they are
-        m.header.stamp = stamp
+        m = ConstrainedGroundTruth()  # fixed-size fields take the numpy arrays as they are
+        m.header.stamp, m.header.frame_id = stamp, "base"
         m.q, m.q_dot, m.marker_pixel = g.q, g.q_dot, g.marker_pixel
         m.tip.x, m.tip.y, m.tip.z = g.tip.tolist()
         m.in_contact = bool(g.in_contact)
@@ -369,9 +363,10 @@ class SimNode(Node):
             img.height, img.width = frame.shape[0], frame.shape[1]
             img.encoding, img.is_bigendian, img.step = "rgb8", 0, frame.shape[1] * 3
             img.data = frame.tobytes()
-            self._info.header = img.header
+            info = self._camera_info_msg()
+            info.header = img.header
             self.pub_img.publish(img)
-            self.pub_info.publish(self._info)
+            self.pub_info.publish(info)
 
     def _camera_info_msg(self) -> CameraInfo:
         ci = self.station.camera.camera_info

@@ -18,6 +18,10 @@ Parameters of the container node:
                             ``name=pkg::Class``. ``pkg::Class`` is looked up in the package's
                             ``COMPONENTS`` table (its ``__init__.py``). Destroyed in reverse
                             order at exit, so a recorder listed first closes its bag last.
+  use_intra_process_comms
+                  bool      (read only, default false) messages between the components
+                            skip DDS while no other process subscribes
+                            (:mod:`visforce_tools.intra`; rclcpp's option of that name)
   <name>.<param>  any       given to component ``<name>`` as an override of ``<param>``
                             (``sim.max_duration_s``, ``recorder.output``, ...), read when
                             the component is created; afterwards set the component's own
@@ -42,10 +46,16 @@ from typing import Any
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
+from visforce_tools.intra import IntraProcess
 from visforce_tools.node_main import run_nodes
 
 # the container's own parameters (rclpy declares the last two on every node)
-_RESERVED = ("components", "use_sim_time", "start_type_description_service")
+_RESERVED = (
+    "components",
+    "use_intra_process_comms",
+    "use_sim_time",
+    "start_type_description_service",
+)
 _SPEC = re.compile(r"^(?:(?P<name>[A-Za-z_][A-Za-z0-9_]*)=)?(?P<pkg>[A-Za-z_]\w*)::(?P<cls>\w+)$")
 
 
@@ -159,6 +169,14 @@ class ContainerNode(Node):
         if not isinstance(value, (list, tuple)) or not all(isinstance(v, str) for v in value):
             raise ValueError(f"parameter components: expected a list of strings, got {value!r}")
         self.components = parse_components(list(value))
+        intra = (
+            self.get_parameter("use_intra_process_comms").value
+            if self.has_parameter("use_intra_process_comms")
+            else False
+        )
+        if not isinstance(intra, bool):
+            raise ValueError(f"parameter use_intra_process_comms: expected a bool, got {intra!r}")
+        self.intra: IntraProcess | None = IntraProcess() if intra else None
 
     def create_components(self) -> list[Node]:
         """Create every component in order. On a failure the ones created are destroyed and
@@ -194,9 +212,22 @@ class ContainerNode(Node):
             for node in reversed(nodes):
                 node.destroy_node()
             raise
+        if self.intra is not None:
+            for node in (self, *nodes):
+                self.intra.adopt(node)
         listed = ", ".join(f"{c.name} ({c.package}::{c.class_name})" for c in self.components)
-        self.get_logger().info(f"running {len(nodes)} components in one process: {listed}")
+        how = "; intra-process delivery on" if self.intra is not None else ""
+        self.get_logger().info(f"running {len(nodes)} components in one process{how}: {listed}")
         return nodes
+
+    def destroy_node(self) -> None:
+        if self.intra is not None:
+            print(
+                f"[{self.get_name()}] intra-process: {self.intra.delivered} messages delivered "
+                f"inside the process, {self.intra.via_dds} publishes through DDS",
+                flush=True,
+            )
+        super().destroy_node()
 
 
 def main(args: list[str] | None = None) -> int:

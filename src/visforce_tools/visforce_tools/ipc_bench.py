@@ -4,11 +4,14 @@
 
 A ping-pong of ``sensor_msgs/JointState`` (2 joints) and ``std_msgs/Int64``, each message
 published only when the previous one has been answered, the way a lockstep graph passes its
-messages. Three layouts, one after the other in a private ROS domain on loopback:
-1. ``one process``: both nodes in one process, spun by one ``EventsExecutor`` thread (what
-   ``visforce_tools container`` runs);
-2. ``two processes``: the echo node in a child process, both on ``EventsExecutor``;
-3. ``two processes, SingleThreadedExecutor``: the same with rclpy's Python executor.
+messages. Four layouts, one after the other in a private ROS domain on loopback:
+1. ``one process, intra-process``: both nodes in one process, spun by one ``EventsExecutor``
+   thread, messages handed over by :mod:`visforce_tools.intra` (what ``visforce_tools
+   container`` runs with ``use_intra_process_comms``, as ``make demo`` does);
+2. ``one process``: the same through Fast DDS (the container without it);
+3. ``two processes``: the echo node in a child process, both on ``EventsExecutor``;
+4. ``two processes, SingleThreadedExecutor``: the same with rclpy's Python executor.
+Every message is a new one (what the intra-process ownership rule asks of a publisher).
 For each it prints the wall time per message and the CPU per message (user + system of the
 process(es), every thread included). These are the figures docs/ARCHITECTURE.md
 ("Processes") and ``node_main.make_executor`` quote.
@@ -51,11 +54,9 @@ def _echo_node(name: str = "ipc_echo"):
     node = rclpy.create_node(name)
     node.pings = 0
     pub = node.create_publisher(Int64, "/pong", _qos())
-    answer = Int64()
 
     def on_ping(msg: JointState) -> None:
-        answer.data = msg.header.stamp.nanosec
-        pub.publish(answer)
+        pub.publish(Int64(data=msg.header.stamp.nanosec))
         node.pings += 1
 
     node.create_subscription(JointState, "/ping", on_ping, _qos())
@@ -87,8 +88,12 @@ def echo_main(executor: str) -> int:
     return 0
 
 
-def ping(executor: str, seconds: float, in_process: bool) -> tuple[int, float, float, float]:
-    """Ping-pong for ``seconds``; returns (round trips, wall [s], CPU here, CPU of the echo)."""
+def ping(
+    executor: str, seconds: float, in_process: bool, intra: bool = False
+) -> tuple[int, float, float, float]:
+    """Ping-pong for ``seconds``; returns (round trips, wall [s], CPU here, CPU of the echo).
+    ``intra``: both nodes in this process, adopted by :class:`visforce_tools.intra.IntraProcess`.
+    """
     import rclpy
     from sensor_msgs.msg import JointState
     from std_msgs.msg import Int64
@@ -97,21 +102,32 @@ def ping(executor: str, seconds: float, in_process: bool) -> tuple[int, float, f
     node = rclpy.create_node("ipc_ping")
     pub = node.create_publisher(JointState, "/ping", _qos())
     state = {"n": 0, "run": False}
-    msg = JointState(name=["joint1", "joint2"], position=[0.1, 0.2], velocity=[0.0, 0.0])
-    msg.effort = [0.0, 0.0]
+    names = ["joint1", "joint2"]
+
+    def make() -> JointState:
+        msg = JointState(name=names, position=[0.1, 0.2], velocity=[0.0, 0.0])
+        msg.effort = [0.0, 0.0]
+        msg.header.stamp.nanosec = state["n"] % 1_000_000_000
+        return msg
 
     def on_pong(_: Int64) -> None:
         state["n"] += 1
         if state["run"]:
-            msg.header.stamp.nanosec = state["n"] % 1_000_000_000
-            pub.publish(msg)
+            pub.publish(make())
 
     node.create_subscription(Int64, "/pong", on_pong, _qos())
     ex = _executor(executor)
     ex.add_node(node)
     child = None
     if in_process:
-        ex.add_node(_echo_node())
+        echo = _echo_node()
+        ex.add_node(echo)
+        if intra:
+            from visforce_tools.intra import IntraProcess
+
+            manager = IntraProcess()
+            manager.adopt(node)
+            manager.adopt(echo)
     else:
         cmd = [sys.executable, "-m", "visforce_tools.ipc_bench", "--echo", executor]
         child = subprocess.Popen(cmd, stdout=subprocess.PIPE, text=True)
@@ -124,7 +140,7 @@ def ping(executor: str, seconds: float, in_process: bool) -> tuple[int, float, f
         if time.monotonic() > deadline:
             raise RuntimeError("ping and echo did not match within 10 s")
     state["run"] = True
-    pub.publish(msg)
+    pub.publish(make())
     while state["n"] < 50:  # warm up: discovery settled, the echo's CPU clock started
         ex.spin_once(timeout_sec=0.2)
     n0, c0, t0 = state["n"], time.process_time(), time.monotonic()
@@ -144,10 +160,13 @@ def ping(executor: str, seconds: float, in_process: bool) -> tuple[int, float, f
     return trips, wall, cpu, echo_cpu
 
 
-def _run_layout(label: str, executor: str, in_process: bool, seconds: float, domain: int) -> str:
+def _run_layout(
+    label: str, executor: str, in_process: bool, seconds: float, domain: int, intra: bool
+) -> str:
     env = dict(os.environ, ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
     cmd = [sys.executable, "-m", "visforce_tools.ipc_bench", "--layout", executor]
     cmd += ["--seconds", str(seconds)] + (["--in-process"] if in_process else [])
+    cmd += ["--intra"] if intra else []
     out = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=seconds + 90.0)
     if out.returncode != 0:
         return f"{label}: failed: {out.stderr.strip().splitlines()[-1:]}"
@@ -168,21 +187,23 @@ def main(args: list[str] | None = None) -> int:
     ap.add_argument("--echo", choices=("events", "single"), help=argparse.SUPPRESS)
     ap.add_argument("--layout", choices=("events", "single"), help=argparse.SUPPRESS)
     ap.add_argument("--in-process", action="store_true", help=argparse.SUPPRESS)
+    ap.add_argument("--intra", action="store_true", help=argparse.SUPPRESS)
     a = ap.parse_args(args)
     if a.echo:
         return echo_main(a.echo)
     if a.layout:
-        trips, wall, cpu, echo_cpu = ping(a.layout, a.seconds, a.in_process)
+        trips, wall, cpu, echo_cpu = ping(a.layout, a.seconds, a.in_process, a.intra)
         print(trips, wall, cpu, echo_cpu)
         return 0
     layouts = [
-        ("one process, EventsExecutor            ", "events", True),
-        ("two processes, EventsExecutor          ", "events", False),
-        ("two processes, SingleThreadedExecutor  ", "single", False),
+        ("one process, intra-process             ", "events", True, True),
+        ("one process, EventsExecutor            ", "events", True, False),
+        ("two processes, EventsExecutor          ", "events", False, False),
+        ("two processes, SingleThreadedExecutor  ", "single", False, False),
     ]
     print("lockstep ping-pong of JointState / Int64 (each sent when the last was answered):")
-    for label, executor, in_process in layouts:  # one after the other, in one domain
-        print(_run_layout(label, executor, in_process, a.seconds, a.domain_id), flush=True)
+    for label, executor, in_process, intra in layouts:  # one after the other, in one domain
+        print(_run_layout(label, executor, in_process, a.seconds, a.domain_id, intra), flush=True)
     return 0
 
 
