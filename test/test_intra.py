@@ -224,3 +224,22 @@ def test_lost_dds_copies_hold_the_queue_for_stall_timeout_only(
         assert env.intra.stalls == 1  # ... until the stall timeout
     finally:
         env.close()
+
+
+def test_a_full_queue_drops_the_oldest_and_counts_them(domain_id: int) -> None:
+    from std_msgs.msg import Int64
+
+    env = Local(domain_id, max_queue=5)
+    try:
+        node = env.node("n")
+        pub = node.create_publisher(Int64, "/x", 10)
+        got: list[int] = []
+        node.create_subscription(Int64, "/x", lambda m: got.append(m.data), 10)
+        assert env.spin_until(lambda: pub.get_subscription_count() == 1)
+        for i in range(12):  # nothing delivered until the executor runs
+            pub.publish(_int(i))
+        assert env.spin_until(lambda: len(got) == 5)
+        env.spin_until(lambda: False, timeout=0.2)
+        assert got == [7, 8, 9, 10, 11] and env.intra.dropped == 7
+    finally:
+        env.close()

@@ -224,7 +224,9 @@ class ContainerNode(Node):
         if self.intra is not None:
             print(
                 f"[{self.get_name()}] intra-process: {self.intra.delivered} messages delivered "
-                f"inside the process, {self.intra.via_dds} publishes through DDS",
+                f"inside the process, {self.intra.via_dds} publishes through DDS, "
+                f"{self.intra.dropped} dropped (queue full), {self.intra.stalls} waits for "
+                "DDS copies timed out",
                 flush=True,
             )
         super().destroy_node()

@@ -34,7 +34,9 @@ Rules (those of rclcpp's intra-process manager; where Python differs, they say s
   publish, and a subscriber treats what it receives as read only, since other local
   subscribers hold the same object.
 - QoS depth and reliability do not apply to local delivery: every message reaches every local
-  subscriber.
+  subscriber, unless ``max_queue`` deliveries are waiting (callbacks that never keep up with
+  their publishers): then the oldest are dropped and counted (``dropped``), as a keep-last
+  history would.
 """
 
 from __future__ import annotations
@@ -50,7 +52,8 @@ from rclpy.qos import DurabilityPolicy
 from rclpy.serialization import serialize_message
 from rclpy.subscription import Subscription
 
-MAX_CHAIN = 256  # deliveries per outermost publish before the rest wait for the executor
+MAX_CHAIN = 256  # deliveries per timer event before the rest wait for the executor
+MAX_QUEUE = 4096  # undelivered messages kept; beyond, the oldest are dropped (as keep-last)
 STALL_TIMEOUT_S = 0.5  # [s] longest wait for DDS copies to reach the local subscribers
 
 
@@ -69,10 +72,16 @@ class IntraProcess:
     other's subscriptions without DDS, by the rules of the module docstring."""
 
     def __init__(
-        self, max_chain: int = MAX_CHAIN, stall_timeout_s: float = STALL_TIMEOUT_S
+        self,
+        max_chain: int = MAX_CHAIN,
+        stall_timeout_s: float = STALL_TIMEOUT_S,
+        max_queue: int = MAX_QUEUE,
     ) -> None:
         if max_chain < 1:
             raise ValueError(f"max_chain: {max_chain} (must be >= 1)")
+        if max_queue < 1:
+            raise ValueError(f"max_queue: {max_queue} (must be >= 1)")
+        self.max_queue = max_queue
         if not stall_timeout_s > 0:
             raise ValueError(f"stall_timeout_s: {stall_timeout_s} (must be > 0)")
         self.max_chain = max_chain
@@ -90,6 +99,7 @@ class IntraProcess:
         self.delivered = 0  # messages handed to local subscribers
         self.via_dds = 0  # publishes that went through DDS (someone outside, or excluded)
         self.stalls = 0  # waits for DDS copies that ran out (copies lost)
+        self.dropped = 0  # deliveries dropped because the queue was full
 
     # ---- wiring ----------------------------------------------------------------------
     def adopt(self, node: Node) -> None:
@@ -196,6 +206,9 @@ class IntraProcess:
                         queue.append((entry, raw))
                     else:
                         queue.append((entry, msg))
+            while len(queue) > self.max_queue:  # subscribers that never keep up
+                queue.popleft()
+                self.dropped += 1
             if not self._draining and not self._outstanding and not self._armed:
                 self._armed = True  # deliver after the caller's callback has returned
                 self._continue.reset()
