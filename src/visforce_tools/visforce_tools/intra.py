@@ -61,15 +61,16 @@ class _Local:
     """A local subscription: its own callback (local deliveries call it directly) and the
     DDS copies of local publications it has still to receive."""
 
-    __slots__ = ("sub", "callback", "raw", "expect")
+    __slots__ = ("callback", "raw", "expect")
 
     def __init__(self, sub: Subscription) -> None:
-        self.sub, self.callback, self.raw, self.expect = sub, sub.callback, bool(sub.raw), 0
+        self.callback, self.raw, self.expect = sub.callback, bool(sub.raw), 0
 
 
 class IntraProcess:
     """Adopt the nodes of one process (:meth:`adopt`); their publishers then deliver to each
-    other's subscriptions without DDS, by the rules of the module docstring."""
+    other's subscriptions without DDS, by the rules of the module docstring. Create it in the
+    thread that spins the executor: publishes from other threads go through DDS."""
 
     def __init__(
         self,
@@ -81,10 +82,9 @@ class IntraProcess:
             raise ValueError(f"max_chain: {max_chain} (must be >= 1)")
         if max_queue < 1:
             raise ValueError(f"max_queue: {max_queue} (must be >= 1)")
-        self.max_queue = max_queue
         if not stall_timeout_s > 0:
             raise ValueError(f"stall_timeout_s: {stall_timeout_s} (must be > 0)")
-        self.max_chain = max_chain
+        self.max_chain, self.max_queue = max_chain, max_queue
         self.stall_timeout_s = stall_timeout_s
         self._thread = threading.get_ident()
         self._local: dict[tuple[str, type], list[_Local]] = {}
@@ -103,8 +103,8 @@ class IntraProcess:
 
     # ---- wiring ----------------------------------------------------------------------
     def adopt(self, node: Node) -> None:
-        """Take over ``node``'s publishers and subscriptions, and those it creates later.
-        Call it from the thread that spins the executor."""
+        """Take over ``node``'s publishers and subscriptions, and those it creates later (the
+        first node adopted also holds the two timers of the delivery)."""
         if self._continue is None:
             self._continue = node.create_timer(0.0, self._on_continue)
             self._continue.cancel()
