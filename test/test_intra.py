@@ -127,7 +127,7 @@ def test_a_ping_pong_does_not_recurse_and_lets_timers_run(domain_id: int) -> Non
         ping, pong = env.node("ping"), env.node("pong")
         to_pong = ping.create_publisher(Int64, "/ping", 10)
         to_ping = pong.create_publisher(Int64, "/pong", 10)
-        depth = {"now": 0, "max": 0, "n": 0, "ticks_during": 0}
+        depth = {"now": 0, "max": 0, "n": 0, "ticks_during": 0, "run": True}
 
         def enter() -> None:
             depth["now"] += 1
@@ -141,22 +141,24 @@ def test_a_ping_pong_does_not_recurse_and_lets_timers_run(domain_id: int) -> Non
         def on_pong(m: Int64) -> None:
             enter()
             depth["n"] = m.data
-            if m.data < 2000:
+            if depth["run"]:
                 to_pong.publish(_int(m.data + 1))
             depth["now"] -= 1
 
-        def tick() -> None:
-            if 0 < depth["n"] < 2000:
+        def tick() -> None:  # counts while the chain runs; stops it after 5 ticks
+            if depth["n"] > 0 and depth["run"]:
                 depth["ticks_during"] += 1
+                depth["run"] = depth["ticks_during"] < 5
 
         pong.create_subscription(Int64, "/ping", on_ping, 10)
         ping.create_subscription(Int64, "/pong", on_pong, 10)
         pong.create_timer(0.001, tick)
         assert env.spin_until(lambda: to_pong.get_subscription_count() == 1)
         to_pong.publish(_int(0))
-        assert env.spin_until(lambda: depth["n"] >= 2000, timeout=30)
+        # the chain never waits for anything: only the executor's turns let the timer in
+        assert env.spin_until(lambda: not depth["run"], timeout=20), depth
+        assert depth["n"] > 100  # the ping-pong ran meanwhile
         assert depth["max"] == 1  # every callback returned before the next one ran
-        assert depth["ticks_during"] > 0  # a timer was served while the chain ran
         assert env.intra.via_dds == 0
     finally:
         env.close()
