@@ -3,8 +3,8 @@
 
 Between two nodes of one process Fast DDS still converts every message to C, serializes it,
 queues it in the reader, and the subscriber's executor converts it back to a new Python
-object: 16-35 us of CPU per publish and 6-30 us per subscriber on this 2-core VM, about 350 us
-of a lockstep step's 1 ms in ``paper_demo``. With :class:`IntraProcess` a publisher whose
+object: a lockstep message costs 19-23 us of CPU that way on this 2-core VM, and 4.3 us with
+:class:`IntraProcess` (``visforce run visforce_tools ipc_bench``). With it, a publisher whose
 every subscriber lives in the same process hands the message object itself to the typed
 subscribers, and one serialized copy to the raw ones (a recorder); DDS carries nothing.
 
