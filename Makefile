@@ -22,7 +22,7 @@ build: bootstrap
 # node test that misses a DDS deadline on a loaded machine gets one rerun (a real bug fails twice).
 test: bootstrap
 	@$(ENV) python -m pytest -m unit -n $(JOBS) -q $(PYTEST_ARGS) \
-	  && python -m pytest -m "not unit" -q --reruns 1 --reruns-delay 1 $(PYTEST_ARGS)
+	  && python -m pytest -m "not unit" -q -rR --reruns 1 --reruns-delay 1 $(PYTEST_ARGS)
 
 test-unit: bootstrap
 	@$(ENV) python -m pytest -m unit $(PYTEST_ARGS)
