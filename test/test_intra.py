@@ -189,8 +189,12 @@ def test_a_latched_topic_keeps_dds_for_late_subscribers(local: Local) -> None:
     latched = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL)
     node = local.node("n")
     pub = node.create_publisher(Int64, "/latched", latched)
+    early: list[int] = []  # a local subscriber at publish time: local delivery would do...
+    node.create_subscription(Int64, "/latched", lambda m: early.append(m.data), latched)
+    assert local.spin_until(lambda: pub.get_subscription_count() == 1)
     pub.publish(_int(5))
-    got: list[int] = []
+    assert local.spin_until(lambda: early == [5])
+    got: list[int] = []  # ... but this one comes later and needs the DDS writer's history
     node.create_subscription(Int64, "/latched", lambda m: got.append(m.data), latched)
     assert local.spin_until(lambda: got == [5])
     assert local.intra.delivered == 0

@@ -167,11 +167,7 @@ class IntraProcess:
             self._outstanding -= entry.expect
             entry.expect = 0
             if self._outstanding <= 0:
-                self._outstanding = 0
-                self._stall.cancel()
-                if self._queue:
-                    self._armed = True
-                    self._continue.reset()
+                self._release()
 
     def _wrap(self, pub: Publisher) -> None:
         if getattr(pub, "_visforce_intra", False):
@@ -209,9 +205,8 @@ class IntraProcess:
             while len(queue) > self.max_queue:  # subscribers that never keep up
                 queue.popleft()
                 self.dropped += 1
-            if not self._draining and not self._outstanding and not self._armed:
-                self._armed = True  # deliver after the caller's callback has returned
-                self._continue.reset()
+            if not self._draining and not self._outstanding:
+                self._arm()  # deliver after the caller's callback has returned
 
         return publish
 
@@ -240,21 +235,27 @@ class IntraProcess:
                 self.delivered += 1
                 entry.callback(msg)
             if queue:
-                self._armed = True
-                self._continue.reset()
+                self._arm()
         finally:
             self._draining = False
+
+    def _arm(self) -> None:
+        """Have the continue timer drain the queue at the executor's next turn."""
+        if not self._armed:
+            self._armed = True
+            self._continue.reset()
 
     def _arrived(self) -> None:
         self._outstanding -= 1
         if self._outstanding <= 0:
-            self._resume()
+            self._release()
 
-    def _resume(self) -> None:
+    def _release(self) -> None:
+        """No DDS copies to wait for any more: delivery goes on at the executor's next turn."""
         self._outstanding = 0
         self._stall.cancel()
-        if self._queue and not self._draining:
-            self._drain()
+        if self._queue:
+            self._arm()
 
     def _on_continue(self) -> None:
         self._continue.cancel()
@@ -269,7 +270,7 @@ class IntraProcess:
         for entries in self._local.values():
             for e in entries:
                 e.expect = 0
-        self._resume()
+        self._release()
 
     @property
     def pending(self) -> int:
