@@ -458,9 +458,10 @@ class VisualForceController:
         return self._finish(out)
 
     def _finish(self, out: Output) -> Output:
-        tau = out.tau
-        out.saturated = np.abs(tau) > self._lim
-        out.tau = np.clip(tau, -self._lim, self._lim)
+        t0, t1 = float(out.tau[0]), float(out.tau[1])  # scalar: np.clip costs ~5 us here
+        l0, l1 = float(self._lim[0]), float(self._lim[1])
+        out.saturated = np.array([abs(t0) > l0, abs(t1) > l1])
+        out.tau = np.array([min(max(t0, -l0), l0), min(max(t1, -l1), l1)])
         out.in_contact = self._contact
         out.theta_hat = self.theta_hat
         return out

@@ -48,7 +48,6 @@ class Encoders:
         self.delta = 2.0 * math.pi / counts_per_rev
         self.q = np.zeros(n)
         self.q_dot = np.zeros(n)
-        self._prev = np.zeros(n)
 
     def quantise(self, q: np.ndarray) -> np.ndarray:
         """[rad] round(q / Delta) Delta (new array)."""
@@ -57,17 +56,16 @@ class Encoders:
     def reset(self, q: np.ndarray) -> None:
         """Read the encoders at q, with zero velocity."""
         self.q[:] = self.quantise(q)
-        self._prev[:] = self.q
         self.q_dot[:] = 0.0
 
     def update(self, q: np.ndarray, dt: float) -> None:
         """Read the encoders at q; velocity = (q_meas - previous q_meas) / dt."""
-        self._prev[:] = self.q
-        np.divide(q, self.delta, out=self.q)
-        np.rint(self.q, out=self.q)
-        self.q *= self.delta
-        np.subtract(self.q, self._prev, out=self.q_dot)
-        self.q_dot /= dt
+        qm, qd, delta = self.q, self.q_dot, self.delta
+        for i in range(qm.shape[0]):  # scalar: round() is round-half-even, as np.rint
+            prev = float(qm[i])
+            now = round(float(q[i]) / delta) * delta
+            qm[i] = now
+            qd[i] = (now - prev) / dt
 
 
 @dataclass(frozen=True)
@@ -180,6 +178,8 @@ class JR3:
         self._std = np.array([p.force_noise_std] * 3 + [p.torque_noise_std] * 3)
         self._bias_max = np.array([p.force_bias_max] * 3 + [p.torque_bias_max] * 3)
         self._limit = np.array([p.force_limit] * 3 + [p.torque_limit] * 3)
+        self._neg_limit = -self._limit
+        self._abs = np.zeros(6)
         self._filter = (
             Butterworth2(p.filter_cutoff_hz, dt, 6) if p.filter_cutoff_hz > 0.0 else None
         )
@@ -210,8 +210,9 @@ class JR3:
             self._noise *= self._std
             raw += self._noise
         if self.params.saturation_enabled:
-            np.greater(np.abs(raw), self._limit, out=self.saturated)
-            np.clip(raw, -self._limit, self._limit, out=raw)
+            np.greater(np.abs(raw, out=self._abs), self._limit, out=self.saturated)
+            np.minimum(raw, self._limit, out=raw)  # np.clip, without its Python wrapper
+            np.maximum(raw, self._neg_limit, out=raw)
         if self._filter is not None:
             self._filter(raw, self.wrench)
         else:

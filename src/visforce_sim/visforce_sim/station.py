@@ -388,6 +388,7 @@ class Station:
         tip_b = self.R_wb.T @ (s.site_xpos[self._tip_site] - self.p_wb)
         self.camera = CameraModel(cfg.camera, self.R_wb, self.p_wb, float(marker_b[2]))
         self.camera.apply_to_model(m, CAMERA_NAME)
+        self._A_T, self._beta_s = self.camera.A.T, self.camera.beta_s  # eq. (7) at 1 kHz
         self.wall = self._place_wall(m, float(tip_b[2]))
         pair = [
             i
@@ -407,13 +408,13 @@ class Station:
         self.lugre = LuGre(cfg.lugre)
         self.encoders = Encoders(cfg.encoder_counts_per_rev)
         self.jr3 = JR3(cfg.jr3, cfg.dt)
-        self._tau_limit = np.asarray(cfg.tau_limit, float)
+        self._lim = (float(cfg.tau_limit[0]), float(cfg.tau_limit[1]))
         self._tau_applied = np.zeros(2)
         self._saturated = np.zeros(2, dtype=bool)
-        self._qfrc = np.zeros(m.nv)
         self._jacp = np.zeros((3, m.nv))
         self._jt = np.zeros(m.nv)
         self._tangent_w = self.R_wb @ np.array([self.wall.tangent[0], self.wall.tangent[1], 0.0])
+        self._normal3 = np.array([self.wall.normal[0], self.wall.normal[1], 0.0])
         self._f_t = 0.0  # [N] tangential force applied on the tip along t (viscous and
         # applied Coulomb), last step
         self._b_t = cfg.contact.b_t if cfg.contact.viscous_enabled else 0.0
@@ -506,6 +507,9 @@ class Station:
         m, d = self.model, self.data
         self.rng = np.random.default_rng(self._seed)
         mujoco.mj_resetData(m, d)
+        # views of MjData's fixed buffers (each attribute access builds a new view)
+        self._qpos, self._qvel, self._ctrl = d.qpos, d.qvel, d.ctrl
+        self._qfa, self._sensordata = d.qfrc_applied, d.sensordata
         d.qpos[:] = q0
         d.qvel[:] = qd0
         mujoco.mj_forward(m, d)
@@ -540,35 +544,44 @@ class Station:
         a = np.asarray(tau, dtype=float)
         if a.shape != (2,) or not (math.isfinite(a[0]) and math.isfinite(a[1])):
             raise ValueError(f"tau must be 2 finite joint torques [N m], got {tau!r}")
+        # 2-vectors: scalar arithmetic (the same IEEE operations a ufunc does, a tenth of the
+        # cost), and MuJoCo's arrays through views bound once at reset
         m, d = self.model, self.data
-        lim = self._tau_limit
-        np.clip(a, -lim, lim, out=self._tau_applied)
-        np.not_equal(a, self._tau_applied, out=self._saturated)
-        qfrc, h, b_t = self._qfrc, self._h, self._b_t
+        qvel, ctrl, qfa = self._qvel, self._ctrl, self._qfa
+        x0, x1 = float(a[0]), float(a[1])
+        l0, l1 = self._lim
+        t0 = min(max(x0, -l0), l0)
+        t1 = min(max(x1, -l1), l1)
+        ta, sat = self._tau_applied, self._saturated
+        ta[0], ta[1] = t0, t1
+        sat[0], sat[1] = t0 != x0, t1 != x1
+        h, b_t = self._h, self._b_t
         for _ in range(self.cfg.n_substeps):
-            F = self.lugre.step(d.qvel, h)
-            np.negative(F, out=qfrc)
+            F = self.lugre.step(qvel, h)
+            f0, f1 = -float(F[0]), -float(F[1])
             if (b_t > 0.0 or self._mu > 0.0) and d.ncon > 0:
                 # -J^T B_t J q_dot, B_t = b_t t t^T: J^T t (b_t t . J q_dot), eq. (1); and
                 # the regularised Coulomb force -mu lambda_n tanh(v_t / v_slip) along t
                 mujoco.mj_jacSite(m, d, self._jacp, None, self._tip_site)
                 np.dot(self._tangent_w, self._jacp, out=self._jt)
-                xd_t = float(self._jt @ d.qvel)
+                j0, j1 = float(self._jt[0]), float(self._jt[1])
+                xd_t = float(self._jt @ qvel)  # BLAS dot: a scalar sum differs in the last bit
                 f_t = -b_t * xd_t
                 if self._mu > 0.0:
                     mujoco.mj_contactForce(m, d, 0, self._cf)
                     f_t -= self._mu * float(self._cf[0]) * math.tanh(xd_t / self._v_slip)
                 self._f_t = f_t
-                qfrc += f_t * self._jt
+                f0 += f_t * j0
+                f1 += f_t * j1
             else:
                 self._f_t = 0.0
-            d.ctrl[:] = self._tau_applied
-            d.qfrc_applied[:] = qfrc
+            ctrl[0], ctrl[1] = t0, t1
+            qfa[0], qfa[1] = f0, f1
             mujoco.mj_step2(m, d)
             mujoco.mj_forward(m, d)
         self.k += 1
-        self.encoders.update(d.qpos, self.cfg.dt)
-        self.jr3.measure(d.sensordata)
+        self.encoders.update(self._qpos, self.cfg.dt)
+        self.jr3.measure(self._sensordata)
 
     # ------------------------------------------------------------------ outputs
     def joint_state(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -618,16 +631,17 @@ class Station:
             pen = max(0.0, -float(con.dist))
         f_tip_w = f_tip_w + self._f_t * self._tangent_w
         f_tip_b = self.R_wb.T @ f_tip_w
-        n3 = np.array([self.wall.normal[0], self.wall.normal[1], 0.0])
+        n3 = self._normal3
         if in_contact:
-            ft = float(np.linalg.norm(f_tip_b - (f_tip_b @ n3) * n3))
+            r = f_tip_b - (f_tip_b @ n3) * n3
+            ft = math.sqrt(float(r @ r))  # np.linalg.norm's own formula, without its checks
         return GroundTruth(
             time=self.time,
             k=self.k,
             q=d.qpos.copy(),
             q_dot=d.qvel.copy(),
             tip=tip_b,
-            marker_pixel=self.camera.project(marker_b[:2]),
+            marker_pixel=marker_b[:2] @ self._A_T + self._beta_s,  # eq. (7), camera.project
             in_contact=bool(in_contact),
             normal_force=fn,
             tangential_force=ft,
