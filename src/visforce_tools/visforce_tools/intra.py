@@ -6,7 +6,9 @@ queues it in the reader, and the subscriber's executor converts it back to a new
 object: a lockstep message costs 19-23 us of CPU that way on this 2-core VM, and 4.3 us with
 :class:`IntraProcess` (``visforce run visforce_tools ipc_bench``). With it, a publisher whose
 every subscriber lives in the same process hands the message object itself to the typed
-subscribers, and one serialized copy to the raw ones (a recorder); DDS carries nothing.
+subscribers, and one serialized copy to the raw ones (a recorder); DDS carries nothing. The
+copy comes from :mod:`visforce_tools.cdr`, a per-type generated encoder, where rclpy's
+``serialize_message`` cost about a quarter of the station's step (``make demo``).
 
 Rules (those of rclcpp's intra-process manager; where Python differs, they say so):
 - A topic goes through DDS, as without this module, whenever a subscriber outside the process
@@ -49,8 +51,9 @@ from typing import Any
 from rclpy.node import Node
 from rclpy.publisher import Publisher
 from rclpy.qos import DurabilityPolicy
-from rclpy.serialization import serialize_message
 from rclpy.subscription import Subscription
+
+from visforce_tools.cdr import serialize
 
 MAX_CHAIN = 256  # deliveries per timer event before the rest wait for the executor
 MAX_QUEUE = 4096  # undelivered messages kept; beyond, the oldest are dropped (as keep-last)
@@ -198,7 +201,7 @@ class IntraProcess:
                 for entry in local:
                     if entry.raw:
                         if raw is None:
-                            raw = serialize_message(msg)
+                            raw = serialize(msg)
                         queue.append((entry, raw))
                     else:
                         queue.append((entry, msg))
