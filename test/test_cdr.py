@@ -2,27 +2,17 @@
 
 from __future__ import annotations
 
-import importlib
 import random
-import string
 
 import numpy as np
 import pytest
+from msg_samples import ALL, random_msg
 from rclpy.serialization import deserialize_message, serialize_message
 
 from visforce_tools import cdr
 
 pytestmark = pytest.mark.unit
 
-PACKAGES = (
-    "builtin_interfaces",
-    "std_msgs",
-    "geometry_msgs",
-    "sensor_msgs",
-    "rosgraph_msgs",
-    "rcl_interfaces",
-    "visforce_msgs",
-)
 # every type the paper-1 station publishes from Python (what intra.py encodes for the recorder)
 GRAPH = (
     "sensor_msgs/JointState",
@@ -38,93 +28,6 @@ GRAPH = (
     "visforce_msgs/ImageFeatures",
     "visforce_msgs/VisualServoState",
 )
-INT_RANGES = {
-    "uint8": (0, 255),
-    "char": (0, 255),
-    "int8": (-128, 127),
-    "uint16": (0, 2**16 - 1),
-    "int16": (-(2**15), 2**15 - 1),
-    "uint32": (0, 2**32 - 1),
-    "int32": (-(2**31), 2**31 - 1),
-    "uint64": (0, 2**64 - 1),
-    "int64": (-(2**63), 2**63 - 1),
-}
-NP = {
-    "float": np.float32,
-    "double": np.float64,
-    **{k: getattr(np, k) for k in INT_RANGES if k != "char"},
-}
-NP["char"] = np.uint8
-
-
-def _types() -> list[type]:
-    out = []
-    for pkg in PACKAGES:
-        mod = importlib.import_module(f"{pkg}.msg")
-        for name in sorted(dir(mod)):
-            cls = getattr(mod, name)
-            if isinstance(cls, type) and hasattr(cls, "SLOT_TYPES"):
-                out.append(cls)
-    return out
-
-
-def _class(t) -> type:
-    return getattr(importlib.import_module(".".join(t.namespaces)), t.name)
-
-
-def _basic(name: str, rng: random.Random):
-    if name == "boolean":
-        return rng.random() < 0.5
-    if name == "octet":
-        return bytes([rng.randrange(256)])
-    if name in ("float", "double"):
-        v = rng.choice([0.0, -0.0, 1.5, rng.uniform(-1e6, 1e6), float("inf")])
-        return float(np.float32(v)) if name == "float" else v
-    lo, hi = INT_RANGES[name]
-    return rng.choice([lo, hi, 0, rng.randint(lo, hi)])
-
-
-def _text(rng: random.Random, bound: int | None) -> str:
-    n = rng.randrange(0, 6 if bound is None else bound + 1)
-    alphabet = string.ascii_letters + "äπ✓"
-    return "".join(rng.choice(alphabet) for _ in range(n))[: bound if bound else None]
-
-
-def _value(t, rng: random.Random):
-    kind = type(t).__name__
-    if kind == "BasicType":
-        return _basic(t.typename, rng)
-    if kind in ("UnboundedString", "BoundedString"):
-        text = _text(rng, getattr(t, "maximum_size", None))
-        while len(text.encode()) > getattr(t, "maximum_size", 1 << 30):
-            text = text[:-1]
-        return text
-    if kind == "NamespacedType":
-        return _random_msg(_class(t), rng)
-    if kind == "Array":
-        n = t.size
-    else:
-        n = rng.randrange(0, 4 if kind == "UnboundedSequence" else t.maximum_size + 1)
-    vt = t.value_type
-    items = [_value(vt, rng) for _ in range(n)]
-    if type(vt).__name__ == "BasicType" and vt.typename in NP:
-        return np.array(items, dtype=NP[vt.typename]) if kind == "Array" else items
-    return items
-
-
-def _random_msg(cls: type, rng: random.Random):
-    m = cls()
-    for field, t in zip(cls.get_fields_and_field_types(), cls.SLOT_TYPES, strict=True):
-        setattr(m, field, _value(t, rng))
-    return m
-
-
-def _same(a, b) -> bool:
-    """Field-wise equality that treats NaN-free numpy and array values as values."""
-    return serialize_message(a)[:4] == serialize_message(b)[:4] and a == b
-
-
-ALL = _types()
 
 
 def test_the_graph_types_are_all_covered():
@@ -141,7 +44,7 @@ def test_random_messages_decode_as_serialize_messages_do(cls):
         pytest.skip("not covered (serialize falls back to serialize_message)")
     rng = random.Random(hash(cls.__name__) & 0xFFFF)
     for i in range(12):
-        msg = cls() if i == 0 else _random_msg(cls, rng)  # defaults first: empty everything
+        msg = cls() if i == 0 else random_msg(cls, rng)  # defaults first: empty everything
         ours, theirs = enc(msg), serialize_message(msg)
         assert ours[:4] == b"\x00\x01\x00\x00"
         assert len(ours) <= len(theirs)  # rmw's length can include reserved, unused bytes

@@ -40,7 +40,7 @@ from geometry_msgs.msg import WrenchStamped
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import CameraInfo, JointState
-from std_msgs.msg import Bool
+from std_msgs.msg import Bool, Header
 from std_srvs.srv import Trigger
 
 from visforce_control.constrained_control import (
@@ -55,9 +55,13 @@ from visforce_msgs.msg import (
     VisualForceControllerState,
     VisualForceTrajectory,
 )
+from visforce_tools.fastmsg import builder
 from visforce_tools.node_main import run_node
 from visforce_tools.params import P, declare
 from visforce_tools.rt import set_fifo_priority
+
+_header = builder(Header)
+_command, _state = builder(JointEffortCommand), builder(VisualForceControllerState)
 
 NS = 1_000_000_000
 STRUCTURAL = {"theorem", "estimate_error", "estimate_signs", "dt", "velocity_cutoff_hz"}
@@ -311,34 +315,43 @@ class ControllerNode(Node):
                 s = extrapolate(sample_of(traj), t - _ns(traj.header.stamp) / NS)
                 des = Desired.from_sample(s)
         out = self.ctrl.step(t, np.asarray(js.position, float), force, des)
-        # new messages per publish: in a container with intra-process delivery
-        # (visforce_tools.intra) the subscribers get the very objects
-        cmd = JointEffortCommand(name=self._joint_names)
-        cmd.header.stamp = js.header.stamp
-        cmd.effort = out.tau.tolist()
-        self.pub_cmd.publish(cmd)
-        m = VisualForceControllerState()
-        m.header.stamp = js.header.stamp
-        m.phase, m.theorem = out.phase, int(self.p["theorem"])
-        m.x_s, m.x_s_dot, m.delta_x_s, m.delta_x_s_dot = (
-            out.x_s,
-            out.x_s_dot,
-            out.delta_x_s,
-            out.delta_x_s_dot,
-        )
-        m.s_s_delta, m.s_vs = out.s_s_delta, out.s_vs
-        m.lambda_meas, m.delta_lambda = float(out.lambda_meas), float(out.delta_lambda)
-        m.delta_f, m.s_f_delta, m.s_vf = float(out.delta_f), float(out.s_f_delta), float(out.s_vf)
-        m.s_q_hat, m.q_dot_r = out.s_q_hat, out.q_dot_r
-        m.theta_hat = out.theta_hat.tolist()
-        m.tau, m.tau_saturated = out.tau, out.saturated.tolist()
-        m.vision_stale = out.phase == 4
-        if m.vision_stale != self._hold:  # the designer stops the task clock while we hold
-            self._hold = m.vision_stale
+        # new messages per publish (in a container with intra-process delivery the subscribers
+        # get the very objects), built by visforce_tools.fastmsg: the state message took
+        # ~15 us through its constructor and setters; the core's arrays are new every step
+        self.pub_cmd.publish(
+            _command(header=_header(stamp=js.header.stamp), name=self._joint_names,
+                     effort=out.tau.tolist())
+        )  # fmt: skip
+        stale = out.phase == 4
+        if stale != self._hold:  # the designer stops the task clock while we hold
+            self._hold = stale
             self.pub_hold.publish(Bool(data=self._hold))
-        m.vision_age_s = float(min(out.vision_age_s, 1e9))
-        m.compute_time_s = time.perf_counter() - t0
-        self.pub_state.publish(m)
+        self.pub_state.publish(
+            _state(
+                header=_header(stamp=js.header.stamp),
+                phase=out.phase,
+                theorem=int(self.p["theorem"]),
+                x_s=out.x_s,
+                x_s_dot=out.x_s_dot,
+                delta_x_s=out.delta_x_s,
+                delta_x_s_dot=out.delta_x_s_dot,
+                s_s_delta=out.s_s_delta,
+                s_vs=out.s_vs,
+                lambda_meas=float(out.lambda_meas),
+                delta_lambda=float(out.delta_lambda),
+                delta_f=float(out.delta_f),
+                s_f_delta=float(out.s_f_delta),
+                s_vf=float(out.s_vf),
+                s_q_hat=out.s_q_hat,
+                q_dot_r=out.q_dot_r,
+                theta_hat=out.theta_hat.tolist(),
+                tau=out.tau,
+                tau_saturated=out.saturated.tolist(),
+                vision_stale=stale,
+                vision_age_s=float(min(out.vision_age_s, 1e9)),
+                compute_time_s=time.perf_counter() - t0,
+            )
+        )
 
     def _on_reset(self, _req: Trigger.Request, resp: Trigger.Response) -> Trigger.Response:
         self.ctrl.reset()

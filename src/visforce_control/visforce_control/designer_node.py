@@ -59,16 +59,18 @@ from typing import Any
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
-from std_msgs.msg import Bool
+from std_msgs.msg import Bool, Header
 
 from visforce_control.trajectory import Limits, Sample, Task, TaskError, Trajectory, idle_sample
 from visforce_msgs.msg import ImageFeatures, VisualForceControllerState, VisualForceTrajectory
 from visforce_msgs.srv import LoadTask
+from visforce_tools.fastmsg import builder
 from visforce_tools.node_main import run_node
 from visforce_tools.params import P, declare
 
 PHASE_HOLD = VisualForceControllerState.PHASE_HOLD
 _ZERO2 = (0.0, 0.0)
+_header, _trajectory = builder(Header), builder(VisualForceTrajectory)
 
 
 def default_task_file() -> str:
@@ -383,17 +385,19 @@ class DesignerNode(Node):
                 sample = sample._replace(x_sd_dot=_ZERO2, x_sd_ddot=_ZERO2, lambda_d_dot=0.0)
             self._log_progress(traj, sample)
         self.last_sample = sample
-        m = VisualForceTrajectory()  # a new one per publish (visforce_tools.intra)
-        m.header.stamp, m.header.frame_id = stamp, str(self.p["frame_id"])
-        m.phase = sample.phase
-        m.task_name = self.traj.task.name if self.traj is not None else ""
-        m.t_task = self.t_ns * 1e-9 if traj is not None else 0.0
-        m.x_sd = sample.x_sd
-        m.x_sd_dot = sample.x_sd_dot
-        m.x_sd_ddot = sample.x_sd_ddot
-        m.lambda_d = sample.lambda_d
-        m.lambda_d_dot = sample.lambda_d_dot
-        self.pub.publish(m)
+        self.pub.publish(  # a new message per publish (visforce_tools.intra), built fast
+            _trajectory(
+                header=_header(stamp=stamp, frame_id=str(self.p["frame_id"])),
+                phase=sample.phase,
+                task_name=self.traj.task.name if self.traj is not None else "",
+                t_task=self.t_ns * 1e-9 if traj is not None else 0.0,
+                x_sd=sample.x_sd,
+                x_sd_dot=sample.x_sd_dot,
+                x_sd_ddot=sample.x_sd_ddot,
+                lambda_d=float(sample.lambda_d),
+                lambda_d_dot=float(sample.lambda_d_dot),
+            )
+        )
         self.ticks += 1
 
     def _idle_point(self) -> tuple[float, float] | None:

@@ -37,17 +37,19 @@ from typing import Any
 
 import numpy as np
 from builtin_interfaces.msg import Time
-from geometry_msgs.msg import WrenchStamped
+from geometry_msgs.msg import Point, Vector3, Wrench, WrenchStamped
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import CameraInfo, Image, JointState
+from std_msgs.msg import Header
 from std_srvs.srv import Trigger
 
 from visforce_msgs.msg import ConstrainedGroundTruth, JointEffortCommand
 from visforce_sim.render_process import SLOTS, ProcessRenderer, RenderJob
 from visforce_sim.station import Station, StationConfig
 from visforce_sim.watchdog import Watchdog, WatchdogConfig
+from visforce_tools.fastmsg import builder
 from visforce_tools.node_main import executor_alive, run_node, spin, spin_for
 from visforce_tools.params import P, declare
 from visforce_tools.rt import set_fifo_priority
@@ -162,8 +164,19 @@ PARAMS = [
 RESTART_ONLY = {"clock_mode", "camera.enabled"}
 
 
+# the messages of every step, built by visforce_tools.fastmsg (a tenth of the constructors' cost)
+_time, _header, _clock = builder(Time), builder(Header), builder(Clock)
+_vector3, _wrench, _wrench_stamped = builder(Vector3), builder(Wrench), builder(WrenchStamped)
+_point, _joint_state, _ground_truth = (
+    builder(Point),
+    builder(JointState),
+    builder(ConstrainedGroundTruth),
+)
+_camera_info, _image = builder(CameraInfo), builder(Image)
+
+
 def stamp_of(ns: int) -> Time:
-    return Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
+    return _time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
 
 
 class SimNode(Node):
@@ -316,36 +329,53 @@ class SimNode(Node):
         if not self.lockstep:  # the watchdog times a silent controller from this state on
             self.watchdog.state_sent(self._state_wall)
         if self.lockstep:
-            self.pub_clock.publish(Clock(clock=stamp))
+            self.pub_clock.publish(_clock(clock=stamp))
         # the wrench first: a realtime controller answers each joint state as it arrives,
         # with the latest wrench, which is then the same step's
         f, t = self.station.wrench()
-        w = WrenchStamped()
-        w.header.stamp, w.header.frame_id = stamp, "jr3"
-        w.wrench.force.x, w.wrench.force.y, w.wrench.force.z = f.tolist()
-        w.wrench.torque.x, w.wrench.torque.y, w.wrench.torque.z = t.tolist()
-        self.pub_wrench.publish(w)
+        fx, fy, fz = f.tolist()
+        tx, ty, tz = t.tolist()
+        self.pub_wrench.publish(
+            _wrench_stamped(
+                header=_header(stamp=stamp, frame_id="jr3"),
+                wrench=_wrench(
+                    force=_vector3(x=fx, y=fy, z=fz), torque=_vector3(x=tx, y=ty, z=tz)
+                ),
+            )
+        )
         q, qd, tau = self.station.joint_state()
-        js = JointState(name=self._joint_names)
-        js.header.stamp = stamp
-        js.position, js.velocity, js.effort = q.tolist(), qd.tolist(), tau.tolist()
-        self.pub_js.publish(js)
+        self.pub_js.publish(
+            _joint_state(
+                header=_header(stamp=stamp),
+                name=self._joint_names,
+                position=q.tolist(),
+                velocity=qd.tolist(),
+                effort=tau.tolist(),
+            )
+        )
         if self.p["publish_ground_truth"]:
             self.pub_gt.publish(self._ground_truth_msg(stamp))
 
     def _ground_truth_msg(self, stamp: Time) -> ConstrainedGroundTruth:
-        g = self.station.ground_truth()
-        m = ConstrainedGroundTruth()  # fixed-size fields take the numpy arrays as they are
-        m.header.stamp, m.header.frame_id = stamp, "base"
-        m.q, m.q_dot, m.marker_pixel = g.q, g.q_dot, g.marker_pixel
-        m.tip.x, m.tip.y, m.tip.z = g.tip.tolist()
-        m.in_contact = bool(g.in_contact)
-        m.normal_force, m.tangential_force = float(g.normal_force), float(g.tangential_force)
-        m.penetration = float(g.penetration)
-        m.lugre_z, m.lugre_friction, m.tau_applied = g.lugre_z, g.lugre_friction, g.tau_applied
-        m.watchdog_state = int(self.watchdog.state)
-        m.rejected_commands, m.timeouts = self.watchdog.rejected, self.watchdog.timeouts
-        return m
+        g = self.station.ground_truth()  # fresh arrays: the message takes them as they are
+        x, y, z = g.tip.tolist()
+        return _ground_truth(
+            header=_header(stamp=stamp, frame_id="base"),
+            q=g.q,
+            q_dot=g.q_dot,
+            tip=_point(x=x, y=y, z=z),
+            marker_pixel=g.marker_pixel,
+            in_contact=bool(g.in_contact),
+            normal_force=float(g.normal_force),
+            tangential_force=float(g.tangential_force),
+            penetration=float(g.penetration),
+            lugre_z=g.lugre_z,
+            lugre_friction=g.lugre_friction,
+            tau_applied=g.tau_applied,
+            watchdog_state=int(self.watchdog.state),
+            rejected_commands=int(self.watchdog.rejected),
+            timeouts=int(self.watchdog.timeouts),
+        )
 
     def _publish_frames(self) -> None:
         while self._pending and self._pending[0][0] <= self._k:
