@@ -76,7 +76,9 @@
   <worldbody>
     <light name="top" pos="0 0 3" dir="0 0 -1" directional="true" castshadow="false" diffuse="0.4 0.4 0.4"
            specular="0 0 0"/>
-    <geom name="floor" type="plane" pos="0 0 -0.03" size="1.5 1.5 0.01" rgba="0.18 0.19 0.21 1"/>
+    <!-- size[2] of a plane is its rendering grid: 0.01 m made llvmpipe light 90 000 quads per
+         frame (12 ms at 640x480); 0.25 m draws the same frame (pixels within 1 level) in 6.6 -->
+    <geom name="floor" type="plane" pos="0 0 -0.03" size="1.5 1.5 0.25" rgba="0.18 0.19 0.21 1"/>
 
     <!-- Steel wall at the tip's height; face at x_b = x_w - r_tip = 0.009755 m, spanning base
          y in [-0.34, -0.04] (world y in [0.04, 0.34]). -->
