@@ -410,7 +410,9 @@ class SimNode(Node):
     # ---- commands and watchdog ---------------------------------------------------------
     def _on_command(self, msg: JointEffortCommand) -> None:
         if not self.lockstep:
-            if not self.watchdog.command(msg.name, msg.effort, time.monotonic()):
+            if self.watchdog.command(msg.name, msg.effort, time.monotonic()):
+                self._answered = True  # (any valid command: the latest is the one applied)
+            else:
                 self._log_rejected()
             return
         if (msg.header.stamp.sec, msg.header.stamp.nanosec) != self._state_stamp:
@@ -567,6 +569,12 @@ class SimNode(Node):
             next_t += DT
             while (left := next_t - time.monotonic()) > 0 and executor_alive(executor):
                 spin_for(executor, left)
+            if not self._answered and executor_alive(executor):
+                # late, with the last state unanswered: one executor turn (~0.1 ms) serves
+                # what has arrived first. With the controller in this process (a container)
+                # that is where its answer is computed: a stall of the process then delays
+                # the loop for its length instead of stepping it open on a held command.
+                spin_for(executor, 0.0)
             now = time.monotonic()
             late = now - next_t
             if late > 0.1:  # hopelessly behind (process suspended?): resynchronise
