@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 import os
+import re
 import signal
 import threading
 import time
@@ -334,3 +335,38 @@ def test_a_capture_while_the_renderer_is_busy(ros, clock) -> None:
         assert (fake.submitted, fake.waited, node.frames_dropped) == (1, 0, 1)
     else:
         assert (fake.submitted, fake.waited, node.frames_dropped) == (2, 1, 0)
+
+
+CONTAINER = "install/visforce_tools/lib/visforce_tools/container"
+
+
+@pytest.mark.node
+@pytest.mark.timeout(90)
+def test_a_composed_realtime_station_stays_closed_loop_through_process_stalls(ros, root) -> None:
+    """Sim and controller in one container on the wall clock; the whole process is stopped
+    for 40 ms, six times. After each stall the late steps must still be answered one by one
+    (the sim serves what has arrived before it steps), not run open on the held command into
+    the 5 ms watchdog."""
+    args = [str(root / CONTAINER), "--ros-args", "-r", "__node:=box"]
+    args += ["-p", "components:=['visforce_sim::EchoController', 'visforce_sim::SimNode']"]
+    for p in ("use_intra_process_comms:=true", "sim.clock_mode:=realtime",
+              "sim.camera.enabled:=false", "sim.max_duration_s:=6.0", "sim.sched_priority:=0",
+              "echo_controller.damping:=1.0"):  # fmt: skip
+        args += ["-p", p]
+    proc = ros.start(args)
+    lines: list[str] = []
+    reader = threading.Thread(target=lambda: lines.extend(proc.stdout), daemon=True)
+    reader.start()
+    assert wait_for(lambda: any("t = 1.000 s" in line for line in lines), 40), "".join(lines)
+    for _ in range(6):
+        os.killpg(proc.pid, signal.SIGSTOP)
+        time.sleep(0.04)
+        os.killpg(proc.pid, signal.SIGCONT)
+        time.sleep(0.25)
+    assert wait_for(lambda: any("max_duration_s reached" in line for line in lines), 40)
+    ros.stop(proc, signal.SIGINT, timeout=10.0)
+    reader.join(timeout=5)
+    out = "".join(lines)
+    late = re.search(r"realtime step lateness over \d+ steps: .* max ([\d.]+) ms", out)
+    assert late and float(late.group(1)) >= 30.0, out[-3000:]  # the stalls happened
+    assert "timeout: no valid command" not in out, out[-3000:]
