@@ -435,7 +435,7 @@ class BagWriter:
     compression (``none``, ``lz4`` or ``zstd``); ``max_bag_size`` [bytes] > 0 starts
     ``<name>_1.mcap``, ``<name>_2.mcap``... once a file reaches that size. Call
     :meth:`add_topic`, then :meth:`write` per message, :meth:`tick` regularly (``write`` does it
-    too) and :meth:`close` at the end.
+    every 32 messages) and :meth:`close` at the end.
     """
 
     def __init__(
@@ -583,14 +583,17 @@ class BagWriter:
         info = f.info
         if not info.message_count:
             info.start_ns = info.end_ns = log_time_ns
-        else:
-            info.start_ns = min(info.start_ns, log_time_ns)
-            info.end_ns = max(info.end_ns, log_time_ns)
+        elif log_time_ns > info.end_ns:  # (comparisons, not min/max calls: 1 kHz x 7 topics)
+            info.end_ns = log_time_ns
+        elif log_time_ns < info.start_ns:
+            info.start_ns = log_time_ns
         info.message_count += 1
         topic = self.topics[topic_id]
         topic.message_count += 1
-        info.counts[topic.name] = info.counts.get(topic.name, 0) + 1
-        self.tick()
+        counts = info.counts
+        counts[topic.name] = counts.get(topic.name, 0) + 1
+        if not info.message_count & 31:  # the flush and metadata clocks, every 32 messages
+            self.tick()
 
     def tick(self) -> None:
         """Flush the chunk if ``flush_interval_s`` passed, rewrite metadata.yaml every
