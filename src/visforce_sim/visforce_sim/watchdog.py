@@ -136,8 +136,8 @@ class Watchdog:
     ) -> tuple[np.ndarray | None, str]:
         """Check a command without changing state: (efforts, "") or (None, reason)."""
         names = list(names)
-        try:
-            eff = np.asarray(list(efforts), dtype=float)
+        try:  # plain floats: a numpy conversion and per-element checks cost 10x on 2 values
+            vals = [float(x) for x in efforts]
         except (TypeError, ValueError):
             return None, f"effort: not a list of numbers: {efforts!r}"
         n = len(self._names)
@@ -151,15 +151,12 @@ class Watchdog:
                 )
             bad = [s for s in names if s not in self._names]
             return None, f"name: unknown joint(s) {bad!r}, expected {list(self._names)}"
-        if eff.shape != (n,):
-            return (
-                None,
-                f"effort: expected {n} values (one per name), got {len(eff)}: {list(eff)!r}",
-            )
-        if not all(map(math.isfinite, eff)):  # (a ufunc + reduction costs 10x on 2 values)
-            i = int(np.argmin(np.isfinite(eff)))
-            return None, f"effort[{i}] ({self._names[i]}): not finite ({eff[i]!r})"
-        return eff, ""
+        if len(vals) != n:
+            return None, f"effort: expected {n} values (one per name), got {len(vals)}: {vals!r}"
+        for i, v in enumerate(vals):
+            if not math.isfinite(v):
+                return None, f"effort[{i}] ({self._names[i]}): not finite ({v!r})"
+        return np.array(vals), ""
 
     def command(self, names: Sequence[str], efforts: Sequence[float], now: float) -> bool:
         """Offer a command received at time ``now``. Returns True if accepted.

@@ -14,8 +14,10 @@ Rules (those of rclcpp's intra-process manager; where Python differs, they say s
 - A topic goes through DDS, as without this module, whenever a subscriber outside the process
   matches the publisher (``get_subscription_count()`` counts more readers than the local
   subscriptions): a ``visforce topic echo`` or the tracker in its own process sees every
-  message. Each message goes one way, DDS or local, never both, so no subscriber gets one
-  twice.
+  message. (Within one chain of local deliveries, below, a publisher asks once: a reader
+  that matches during a chain gets the messages from the next chain on, as if it had
+  matched a few milliseconds later.) Each message goes one way, DDS or local, never both,
+  so no subscriber gets one twice.
 - **Order.** Local subscribers see messages in publish order across all topics, as they do
   through DDS inside one process. Local deliveries are queued and made from the executor's
   thread, never inside a ``publish`` call: what a callback publishes is delivered after it
@@ -95,6 +97,7 @@ class IntraProcess:
         # (local subscription, message or its bytes), or (None, (DDS publish, message, locals))
         self._queue: deque[tuple[_Local | None, Any]] = deque()
         self._draining = False
+        self._chain = 0  # count of drains: a publisher asks DDS for its readers once per chain
         self._outstanding = 0  # DDS copies the local subscribers still wait for
         self._continue = None  # zero-period timer: the delivery, after the current callback
         self._armed = False  # _continue is due
@@ -188,13 +191,21 @@ class IntraProcess:
         queue = self._queue
         get_ident = threading.get_ident
         thread = self._thread
+        readers = [-1, 0]  # (chain, DDS readers then): get_subscription_count costs ~1 us
 
         def publish(msg: Any) -> None:
             if not local or type(msg) is not msg_type or get_ident() != thread:
                 self.via_dds += 1
                 dds_publish(msg)
                 return
-            if matched() > len(local):  # someone outside: DDS for all, in its turn
+            if not self._draining:
+                count = matched()
+            elif readers[0] == self._chain:
+                count = readers[1]
+            else:
+                count = readers[1] = matched()
+                readers[0] = self._chain
+            if count > len(local):  # someone outside: DDS for all, in its turn
                 queue.append((None, (dds_publish, msg, local)))
             else:
                 raw = None
@@ -218,6 +229,7 @@ class IntraProcess:
         """Deliver queued messages in order, at most ``max_chain``; the rest from a timer.
         A DDS publish in the queue stops the delivery until its copies have arrived."""
         self._draining = True
+        self._chain += 1
         queue = self._queue
         try:
             for _ in range(self.max_chain):
