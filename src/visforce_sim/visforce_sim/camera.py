@@ -262,7 +262,8 @@ class CameraRenderer:
     Owns its own MjData (and, created lazily on the first :meth:`render`, its own GL context),
     so it can run in a thread apart from the 1 kHz physics: the physics thread hands it a copy
     of ``qpos`` (``Station.render_qpos()``). Calls are serialised by a lock; use it from one
-    thread at a time. Rendering costs about 6 ms per 640 x 480 frame with ``offsamples=0``.
+    thread at a time. Rendering costs about 5 ms per 640 x 480 frame (``python -m
+    visforce_sim.bench_core``; llvmpipe, ``offsamples=0``, the floor's 0.25 m grid: see the model).
 
     Args:
         station_or_model: a ``Station`` (its ``model`` is used, camera pose already applied)
