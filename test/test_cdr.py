@@ -50,17 +50,9 @@ def test_random_messages_decode_as_serialize_messages_do(cls):
         assert len(ours) <= len(theirs)  # rmw's length can include reserved, unused bytes
         back = deserialize_message(ours, cls)
         assert back == deserialize_message(theirs, cls) == msg, enc.source
-        # and the bytes equal rmw's wherever rmw does not leave padding uninitialised
-        assert (
-            serialize_message(back) == theirs
-            or len(ours) != len(theirs)
-            or _padding_only(ours, theirs)
-        )
-
-
-def _padding_only(ours: bytes, theirs: bytes) -> bool:
-    """Where the two differ, ours holds zero padding (rmw's is uninitialised memory)."""
-    return all(a == 0 for a, b in zip(ours, theirs, strict=False) if a != b)
+        # and the bytes equal rmw's but where rmw leaves padding uninitialised (ours: zeros)
+        differ = [i for i, (a, b) in enumerate(zip(ours, theirs, strict=False)) if a != b]
+        assert all(ours[i] == 0 for i in differ), (differ, enc.source)
 
 
 def test_a_value_it_cannot_pack_is_a_value_error_naming_the_type():
@@ -85,6 +77,18 @@ def test_an_uncovered_type_uses_serialize_message(monkeypatch):
 
     monkeypatch.setitem(cdr._ENCODERS, String, None)
     assert cdr.serialize(String(data="x")) == serialize_message(String(data="x"))
+
+
+def test_a_bounded_sequence_over_its_bound_is_refused():
+    from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor
+
+    m = ParameterDescriptor(name="gain")
+    m._floating_point_range = [FloatingPointRange(), FloatingPointRange()]  # bound: 1
+    with pytest.raises(ValueError, match="ParameterDescriptor.*bound 1"):
+        cdr.serialize(m)
+    m._floating_point_range = [FloatingPointRange(from_value=0.0, to_value=2.0)]
+    back = deserialize_message(cdr.serialize(m), ParameterDescriptor)
+    assert back == m
 
 
 def test_images_keep_their_bytes():

@@ -172,7 +172,6 @@ _point, _joint_state, _ground_truth = (
     builder(JointState),
     builder(ConstrainedGroundTruth),
 )
-_camera_info, _image = builder(CameraInfo), builder(Image)
 
 
 def stamp_of(ns: int) -> Time:

@@ -196,7 +196,7 @@ def _field(g: _Gen, t: Any, expr: str) -> None:
         code, size, _, _ = _BASIC[t.typename]
         g.primitive(code, size, expr)
     elif kind in ("UnboundedString", "BoundedString"):
-        _string(g, expr)
+        _string(g, expr, getattr(t, "maximum_size", None))
     elif kind == "NamespacedType":
         var = g.tmp("m")
         g.flush()
@@ -205,15 +205,18 @@ def _field(g: _Gen, t: Any, expr: str) -> None:
     elif kind == "Array":
         _array(g, t.value_type, expr, t.size)
     elif kind in ("UnboundedSequence", "BoundedSequence"):
-        _array(g, t.value_type, expr, None)
+        _array(g, t.value_type, expr, None, getattr(t, "maximum_size", None))
     else:
         raise UnsupportedTypeError(f"field kind {kind}")
 
 
-def _string(g: _Gen, expr: str) -> None:
+def _string(g: _Gen, expr: str, bound: int | None = None) -> None:
     var = g.tmp("s")
     g.flush()
     g.emit(f"{var} = {expr}.encode()")
+    if bound is not None:  # as serialize_message, which refuses an over-long bounded string
+        g.emit(f"if len({var}) > {bound}:")
+        g.emit(f"    raise ValueError('string longer than its bound {bound}')")
     g.primitive("I", 4, f"len({var}) + 1")
     g.flush()
     g.emit(f"buf += {var}")
@@ -221,11 +224,15 @@ def _string(g: _Gen, expr: str) -> None:
     g.unknown()
 
 
-def _array(g: _Gen, vt: Any, expr: str, n: int | None) -> None:
-    """A fixed array (n elements) or a sequence (n None: uint32 count first)."""
+def _array(g: _Gen, vt: Any, expr: str, n: int | None, bound: int | None = None) -> None:
+    """A fixed array (n elements) or a sequence (n None: uint32 count first; at most
+    ``bound`` elements if it is bounded)."""
     var = g.tmp("a")
     g.flush()
     g.emit(f"{var} = {expr}")
+    if bound is not None:
+        g.emit(f"if len({var}) > {bound}:")
+        g.emit(f"    raise ValueError('sequence longer than its bound {bound}')")
     if n is None:
         g.primitive("I", 4, f"len({var})")
     vkind = type(vt).__name__
@@ -266,7 +273,7 @@ def _array(g: _Gen, vt: Any, expr: str, n: int | None) -> None:
     inner.indent = g.indent + "    "
     inner.unknown()
     if type(vt).__name__ in ("UnboundedString", "BoundedString"):
-        _string(inner, item)
+        _string(inner, item, getattr(vt, "maximum_size", None))
     elif type(vt).__name__ == "NamespacedType":
         _struct(inner, _message_class(vt), item)
     else:
