@@ -20,7 +20,7 @@ launch:
 # (the recorder's above all); /clock only exists on the lockstep clock
 - let: {name: clock_wait, value: "/clock=1,", if: $(var sim_time)}
 - let: {name: clock_wait, value: "", unless: $(var sim_time)}
-# compose:=true (what `make demo` runs in lockstep): the four 1 kHz nodes are components of one
+# compose:=true (what `make demo` runs, on both clocks): the four 1 kHz nodes are components of one
 # process; every message between them is delivered inside it (docs/ARCHITECTURE.md,
 # "Processes"). The tracker (and the sim's renderer) keep processes of their own.
 - node:
@@ -63,8 +63,8 @@ launch:
     output: screen
     param:
     - {from: $(var config)/tracker.yaml}
-# compose:=false (`make demo CLOCK=realtime`): one process per node, each with its own
-# SCHED_FIFO priority (sched_priority in config/).
+# compose:=false (`python -m visforce_control.demo --clock realtime --compose false`): one
+# process per node, each with its own SCHED_FIFO priority (sched_priority in config/).
 - node:
     unless: $(var compose)
     pkg: visforce_tools

@@ -5,7 +5,7 @@
                                     [--intra true|false]
 
 Runs ``config/launch/paper_demo.launch.yaml`` with ``visforce launch`` (sim, tracker,
-designer, controller, recorder; with ``--compose`` true, the default in lockstep, the four
+designer, controller, recorder; with ``--compose`` true, the default on both clocks, the four
 1 kHz nodes share one process), shows a progress line, stops the graph when the sim has run
 ``--duration`` of sim time, then writes ``runs/<stamp>/``: ``bag/`` (rosbag2, MCAP), the
 paper's figures and ``metrics.json``; ``runs/latest`` points to it. The nodes' output goes to
@@ -43,7 +43,8 @@ def main(argv: list[str] | None = None) -> int:
         "--compose",
         choices=("auto", "true", "false"),
         default="auto",
-        help="the 1 kHz nodes in one process (auto: in lockstep only)",
+        help="the 1 kHz nodes in one process (auto: true, on both clocks; false: a process per "
+        "node, each under its own SCHED_FIFO priority)",
     )
     ap.add_argument(
         "--intra",
@@ -64,7 +65,10 @@ def main(argv: list[str] | None = None) -> int:
     run = Path(args.out).resolve() / stamp
     run.mkdir(parents=True, exist_ok=True)
     bag = run / "bag"
-    compose = args.compose if args.compose != "auto" else str(args.clock == "lockstep").lower()
+    # auto: composed on both clocks. On the wall clock a process per node keeps the sim's
+    # deadlines better but, on 2 cores, its controller answers too late too often (README,
+    # Results: 2 of 9 runs within the force target, against 8 of 8 composed)
+    compose = args.compose if args.compose != "auto" else "true"
     cmd = [
         sys.executable,
         "-m",
@@ -77,8 +81,6 @@ def main(argv: list[str] | None = None) -> int:
         f"duration:={args.duration}",
         f"theorem:={args.theorem}",
         f"seed:={args.seed}",
-        # auto: in lockstep the 1 kHz nodes share one process (the speed of the run); in
-        # realtime each node has a process and its own SCHED_FIFO priority
         f"compose:={compose}",
         f"intra:={args.intra}",
     ]

@@ -566,13 +566,17 @@ class SimNode(Node):
         next_t = time.monotonic()
         while executor_alive(executor) and not self._stopped:
             next_t += DT
+            waited = False
             while (left := next_t - time.monotonic()) > 0 and executor_alive(executor):
                 spin_for(executor, left)
-            if not self._answered and executor_alive(executor):
+                waited = True
+            if not waited and not self._answered and executor_alive(executor):
                 # late, with the last state unanswered: one executor turn (~0.1 ms) serves
                 # what has arrived first. With the controller in this process (a container)
                 # that is where its answer is computed: a stall of the process then delays
                 # the loop for its length instead of stepping it open on a held command.
+                # (On time, an answer still missing at the deadline is the controller's
+                # lateness: the sim steps on the held command, as a drive would.)
                 spin_for(executor, 0.0)
             now = time.monotonic()
             late = now - next_t
