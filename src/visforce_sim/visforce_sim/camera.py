@@ -161,9 +161,8 @@ class CameraModel:
                 "camera: these eq. (7) parameters need a camera below the motion plane "
                 "(a mirror image); the marker faces base -z"
             )
-        #: eq. (7) as x_s = A x_b + beta_s, cached for the 1 kHz path
-        self.A = p.alpha_h * p.R
-        self.beta_s = p.beta_s
+        self._A = p.alpha_h * p.R  # eq. (7) as x_s = A x_b + beta_s, cached for the 1 kHz path
+        self._beta = p.beta_s
         self.f_px = p.focal_px
         self.cx, self.cy = p.principal_point
         self.distance = self.f_px / abs(p.alpha_h)  # [m] camera height above the marker plane
@@ -178,7 +177,7 @@ class CameraModel:
     # -- eq. (7) ---------------------------------------------------------------------------
     def project(self, x_b: np.ndarray) -> np.ndarray:
         """Eq. (7) of base-frame positions (2,) or (N, 2) -> pixels (u, v)."""
-        return np.asarray(x_b, dtype=float)[..., :2] @ self.A.T + self.beta_s
+        return np.asarray(x_b, dtype=float)[..., :2] @ self._A.T + self._beta
 
     def unproject(self, x_s: np.ndarray) -> np.ndarray:
         """Inverse eq. (7): pixels -> base-plane positions."""

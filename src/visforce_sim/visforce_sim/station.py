@@ -388,7 +388,6 @@ class Station:
         tip_b = self.R_wb.T @ (s.site_xpos[self._tip_site] - self.p_wb)
         self.camera = CameraModel(cfg.camera, self.R_wb, self.p_wb, float(marker_b[2]))
         self.camera.apply_to_model(m, CAMERA_NAME)
-        self._A_T, self._beta_s = self.camera.A.T, self.camera.beta_s  # eq. (7) at 1 kHz
         self.wall = self._place_wall(m, float(tip_b[2]))
         pair = [
             i
@@ -641,7 +640,7 @@ class Station:
             q=d.qpos.copy(),
             q_dot=d.qvel.copy(),
             tip=tip_b,
-            marker_pixel=marker_b[:2] @ self._A_T + self._beta_s,  # eq. (7), camera.project
+            marker_pixel=self.camera.project(marker_b[:2]),
             in_contact=bool(in_contact),
             normal_force=fn,
             tangential_force=ft,

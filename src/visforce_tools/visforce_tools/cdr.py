@@ -41,6 +41,8 @@ from typing import Any
 
 import numpy as np
 
+from visforce_tools.msgutil import MsgUtilError, class_of_type
+
 __all__ = ["encoder", "serialize"]
 
 # basic type -> (struct code, size, numpy dtype for fixed arrays, array typecode of sequences)
@@ -173,13 +175,6 @@ def _members(msg_type: type) -> list[tuple[str, Any]]:
     return list(zip(slots, types, strict=True))
 
 
-def _message_class(t: Any) -> type:
-    import importlib
-
-    module = importlib.import_module(".".join(t.namespaces))
-    return getattr(module, t.name)
-
-
 def _struct(g: _Gen, msg_type: type, obj: str) -> None:
     members = _members(msg_type)
     if not members:  # a message of constants only: IDL's one-byte placeholder member
@@ -201,7 +196,7 @@ def _field(g: _Gen, t: Any, expr: str) -> None:
         var = g.tmp("m")
         g.flush()
         g.emit(f"{var} = {expr}")
-        _struct(g, _message_class(t), var)
+        _struct(g, class_of_type(t), var)
     elif kind == "Array":
         _array(g, t.value_type, expr, t.size)
     elif kind in ("UnboundedSequence", "BoundedSequence"):
@@ -275,7 +270,7 @@ def _array(g: _Gen, vt: Any, expr: str, n: int | None, bound: int | None = None)
     if type(vt).__name__ in ("UnboundedString", "BoundedString"):
         _string(inner, item, getattr(vt, "maximum_size", None))
     elif type(vt).__name__ == "NamespacedType":
-        _struct(inner, _message_class(vt), item)
+        _struct(inner, class_of_type(vt), item)
     else:
         raise UnsupportedTypeError(f"array of {type(vt).__name__}")
     inner.flush()
@@ -311,7 +306,7 @@ def encoder(msg_type: type) -> Callable[[Any], bytes] | None:
     if sys.byteorder == "little":
         try:
             fn = _generate(msg_type)
-        except (UnsupportedTypeError, AttributeError, ImportError):
+        except (UnsupportedTypeError, MsgUtilError, AttributeError, ImportError):
             fn = None
     _ENCODERS[msg_type] = fn
     return fn

@@ -25,12 +25,13 @@ Nothing here imports rclpy.
 from __future__ import annotations
 
 import array
-import importlib
 import keyword
 from collections.abc import Callable
 from typing import Any
 
 import numpy as np
+
+from visforce_tools.msgutil import MsgUtilError, class_of_type
 
 __all__ = ["builder"]
 
@@ -43,10 +44,6 @@ class _Unset:
 
 
 _UNSET = _Unset()
-
-
-def _message_class(t: Any) -> type:
-    return getattr(importlib.import_module(".".join(t.namespaces)), t.name)
 
 
 def _generate(cls: type) -> Callable[..., Any]:
@@ -67,7 +64,7 @@ def _generate(cls: type) -> Callable[..., Any]:
         kind = type(t).__name__
         value = getattr(default, slot)
         if kind == "NamespacedType":
-            ns[f"_b{i}"] = builder(_message_class(t))
+            ns[f"_b{i}"] = builder(class_of_type(t))
             lines.append(f"    _m.{slot} = _b{i}() if {field} is _U else {field}")
         elif isinstance(value, np.ndarray):
             ns[f"_dt{i}"], ns[f"_sh{i}"] = value.dtype, value.shape
@@ -112,7 +109,7 @@ def builder(cls: type) -> Callable[..., Any]:
     if fn is None:
         try:
             fn = _generate(cls)
-        except (TypeError, AttributeError, ImportError):
+        except (TypeError, MsgUtilError, AttributeError, ImportError):
             fn = cls  # the constructor itself: same result, usual speed
         _BUILDERS[cls] = fn
     return fn

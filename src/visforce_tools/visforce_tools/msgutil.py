@@ -126,6 +126,11 @@ def get_message_class(type_name: str) -> type:
     return cls
 
 
+def class_of_type(t: idl.NamespacedType) -> type:
+    """The message class a rosidl ``NamespacedType`` (a nested field's type) names."""
+    return get_message_class("/".join([*t.namespaces, t.name]))
+
+
 def message_type_name(msg: Any) -> str:
     """``"pkg/msg/Name"`` of a message instance or class."""
     cls = msg if isinstance(msg, type) else type(msg)
