@@ -130,6 +130,9 @@ class StationConfig:
         encoder_counts_per_rev: 2048 ppr x 4 quadrature = 8192.
         wall_v_px: [px] image line v of the wall's contact line (section X-B: 136).
         wall_span: [m] wall extent along the tangent, (min, max) of t . x_b.
+        payload_kg: [kg] a point mass at the probe tip, added to the plant only (the MJCF
+            that controllers build their models from is unchanged: an unmodelled payload).
+            Between the JR3 and the wall, so the sensor feels its inertia, as a tool's.
         lugre, jr3, contact, camera: see LuGreParams, JR3Params, ContactParams, CameraParams.
     """
 
@@ -142,6 +145,7 @@ class StationConfig:
     encoder_counts_per_rev: int = 8192
     wall_v_px: float = 136.0
     wall_span: tuple[float, float] = (-0.34, -0.04)
+    payload_kg: float = 0.0
     lugre: LuGreParams = field(default_factory=LuGreParams)
     jr3: JR3Params = field(default_factory=JR3Params)
     contact: ContactParams = field(default_factory=ContactParams)
@@ -171,6 +175,8 @@ class StationConfig:
             raise ValueError(f"encoder_counts_per_rev must be a positive integer, got {n!r}")
         if not math.isfinite(self.wall_v_px):
             raise ValueError(f"wall_v_px must be finite, got {self.wall_v_px!r}")
+        if not (math.isfinite(self.payload_kg) and 0.0 <= self.payload_kg <= 5.0):
+            raise ValueError(f"payload_kg must be in [0, 5] kg, got {self.payload_kg!r}")
         self.lugre.validate("lugre")
         self.jr3.validate("jr3", dt=self.dt)
         self.contact.validate("contact")
@@ -370,6 +376,8 @@ class Station:
         self.model = m
         self._check_model(m, path)
         m.opt.timestep = cfg.dt / cfg.n_substeps
+        if cfg.payload_kg > 0.0:
+            self._add_payload(m, cfg.payload_kg)
         self.data = mujoco.MjData(m)
         self._scratch = mujoco.MjData(m)
         self._tip_site = m.site(TIP_SITE).id
@@ -442,6 +450,33 @@ class Station:
                     raise ValueError(f"model_path: {path!r} has no {kind} {name!r}") from e
         if m.nsensordata != 6 or m.sensor_adr[1] != 3:
             raise ValueError(f"model_path: {path!r} must have a force then a torque sensor")
+
+    @staticmethod
+    def _add_payload(m: mujoco.MjModel, mass: float) -> None:
+        """A point mass at the tip site, lumped into the tip's body (mass, COM, inertia)."""
+        b = int(m.site_bodyid[m.site(TIP_SITE).id])
+        m0, c0 = float(m.body_mass[b]), m.body_ipos[b].copy()
+        R = np.zeros(9)
+        mujoco.mju_quat2Mat(R, m.body_iquat[b])
+        R = R.reshape(3, 3)
+        I0 = R @ np.diag(m.body_inertia[b]) @ R.T  # about c0, body axes
+        p = m.site_pos[m.site(TIP_SITE).id].copy()
+        c = (m0 * c0 + mass * p) / (m0 + mass)
+
+        def shift(mm: float, r: np.ndarray) -> np.ndarray:  # parallel axis: mm (|r|^2 I - r r^T)
+            return mm * (float(r @ r) * np.eye(3) - np.outer(r, r))
+
+        inertia = I0 + shift(m0, c0 - c) + shift(mass, p - c)
+        w, V = np.linalg.eigh(inertia)
+        if np.linalg.det(V) < 0:
+            V[:, 0] = -V[:, 0]
+        q = np.zeros(4)
+        mujoco.mju_mat2Quat(q, V.ravel())
+        m.body_mass[b] = m0 + mass
+        m.body_ipos[b] = c
+        m.body_inertia[b] = w
+        m.body_iquat[b] = q
+        mujoco.mj_setConst(m, mujoco.MjData(m))
 
     def _place_wall(self, m: mujoco.MjModel, tip_z_b: float) -> Wall:
         """Compute the wall from eq. (7) and the image line; write its pose into the model."""
