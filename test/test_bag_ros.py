@@ -322,3 +322,53 @@ def test_recorder_node_regex_late_topics_and_qos(ros: RosTestEnv, tmp_path: Path
     assert bag.topics["/sensor/fast"].offered_qos_profiles[0]["reliability"] == "best_effort"
     assert 0 < bag.topics["/sensor/fast"].message_count <= 50
     assert skipped.get_subscription_count() == 0 and other.get_subscription_count() == 0
+
+
+@pytest.mark.node
+@pytest.mark.timeout(90)
+@pytest.mark.parametrize("sim_time", [True, False], ids=["use-sim-time", "wall-clock"])
+def test_log_times_follow_clock_with_use_sim_time_else_wall(
+    ros: RosTestEnv, tmp_path: Path, sim_time: bool
+) -> None:
+    """With --use-sim-time (a lockstep recording) the log time of a message is the /clock time
+    at its reception, as `ros2 bag record --use-sim-time` does: the bag lasts the run's sim
+    time. Without it (a realtime recording) the log time is the wall clock."""
+    node = ros.node("clock_source")
+    clock = node.create_publisher(Clock, "/clock", RELIABLE)
+    wrench = node.create_publisher(WrenchStamped, "/jr3/wrench", RELIABLE)
+    bag_dir = tmp_path / "bag"
+    args = ["/clock", "/jr3/wrench"] + (["--use-sim-time"] if sim_time else [])
+    rec = start_recorder(ros, bag_dir, *args)
+    wait_matched([clock, wrench])
+    sim0 = 1000 * 10**9  # [ns] sim time far from the wall clock (1.8e18 ns)
+    wall0 = time.time_ns()
+    n = 500
+    for k in range(n):  # as the lockstep sim does: /clock = k ms, then the state stamped k
+        t = sim0 + k * 1_000_000
+        clock.publish(Clock(clock=stamp(t)))
+        w = WrenchStamped()
+        w.header.stamp = stamp(t)
+        wrench.publish(w)
+        time.sleep(0.0005)  # twice the sim's pace on the wall clock
+    wall1 = time.time_ns()
+    wait_acked([clock, wrench])
+    time.sleep(0.5)
+    code, out = stop(rec)
+    assert code == 0, out
+    bag = bagio.open_bag(bag_dir)
+    got = [
+        (m.log_time, deserialize_message(m.data, WrenchStamped).header.stamp)
+        for m in bag.messages(topics=["/jr3/wrench"])
+    ]
+    assert len(got) == n, out
+    lag = np.array([log - (s.sec * 10**9 + s.nanosec) for log, s in got])
+    if sim_time:
+        # the sim clock at reception: the step's own tick, or a later one when the recorder
+        # takes a queued burst (/clock and the wrench are two streams between processes)
+        assert np.all((lag >= -1_000_000) & (lag <= 20_000_000)), np.unique(lag)
+        assert np.median(lag) == 0, np.unique(lag, return_counts=True)
+        span = got[-1][0] - got[0][0]  # sim time, though the wall clock took about half
+        assert span == pytest.approx((n - 1) * 1_000_000, abs=20_000_000)
+    else:
+        logs = np.array([log for log, _ in got])
+        assert np.all((logs >= wall0) & (logs <= wall1 + 2 * 10**9)), (wall0, logs[[0, -1]])

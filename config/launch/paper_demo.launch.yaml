@@ -3,8 +3,9 @@
 #   ros2 launch visforce_tools paper_demo.launch.yaml     (on a full ROS 2 install)
 # `make demo` runs it and then writes the figures and metrics.json from the bag.
 # Time: every message is stamped with sim time by the sim (or the designer, from /clock);
-# no node needs rclpy's sim-time clock, so none subscribes /clock through use_sim_time
-# (each such subscription costs a 1 kHz callback on a 2-core machine).
+# no control node needs rclpy's sim-time clock. The recorder takes its log times from /clock
+# on the lockstep clock (use_sim_time, as `ros2 bag record --use-sim-time` does), so a bag
+# lasts the run's sim time and replays at the sim's pace; on the wall clock it logs wall time.
 launch:
 - arg: {name: clock, default: lockstep, description: "lockstep or realtime"}
 - arg: {name: sim_time, default: "true", description: "use /clock (true for lockstep)"}
@@ -18,7 +19,7 @@ launch:
 - arg: {name: compose, default: "true", description: "recorder, designer, controller and sim in one process (visforce_tools container)"}
 # the sim's first step waits for every subscriber of the topics published from that step on
 # (the recorder's above all); /clock only exists on the lockstep clock
-- let: {name: clock_wait, value: "/clock=1,", if: $(var sim_time)}
+- let: {name: clock_wait, value: "/clock=2,", if: $(var sim_time)}
 - let: {name: clock_wait, value: "", unless: $(var sim_time)}
 # compose:=true (what `make demo` runs, on both clocks): the four 1 kHz nodes are components of one
 # process; every message between them is delivered inside it (docs/ARCHITECTURE.md,
@@ -46,6 +47,7 @@ launch:
     - {name: recorder.exclude_regex, value: "^/clock$"}
     - {name: recorder.output, value: $(var bag)}
     - {name: recorder.compression, value: lz4}
+    - {name: recorder.use_sim_time, value: $(var sim_time)}
     - {name: designer.sim_clock, value: $(var sim_time)}
     - {name: designer.task_file, value: "$(var task)"}
     - {name: controller.clock_mode, value: $(var clock)}
@@ -76,6 +78,7 @@ launch:
     - {name: exclude_regex, value: "^/clock$"}
     - {name: output, value: $(var bag)}
     - {name: compression, value: lz4}
+    - {name: use_sim_time, value: $(var sim_time)}
 - node:
     unless: $(var compose)
     pkg: visforce_control

@@ -25,6 +25,7 @@ import sys
 import time
 from typing import Any
 
+from rclpy.clock import Clock, ClockType
 from rclpy.executors import Executor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -116,7 +117,9 @@ class Recorder(Node):
         self._closed = False
         self.done = False
         self._poll_graph()
-        self.create_timer(0.05, self._housekeeping)
+        # on the steady clock: with use_sim_time a timer on the node's clock would wait for
+        # /clock, and the recorder must subscribe before the first /clock arrives
+        self.create_timer(0.05, self._housekeeping, clock=Clock(clock_type=ClockType.STEADY_TIME))
         print(f"[recorder] recording to '{self.output}'", flush=True)
 
     def _absolute(self, name: str) -> str:
