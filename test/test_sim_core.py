@@ -589,3 +589,21 @@ def test_step_cost() -> None:
         best = min(best, (time.perf_counter() - t0) / 2000)
     print(f"step + joint_state + wrench in contact: {best * 1e6:.1f} us")
     assert best < 150e-6  # target 60 us on an idle core; generous for a loaded CI machine
+
+
+def test_payload_is_a_point_mass_at_the_tip() -> None:
+    """payload_kg adds m r^2 about joint 1 and m l2^2 about joint 2 (r: the tip's distance from
+    joint 1), in the plant only."""
+    import mujoco
+
+    m_p = 0.5
+    bare, loaded = Station(StationConfig()), Station(StationConfig(payload_kg=m_p))
+    M0, M1 = np.zeros((2, 2)), np.zeros((2, 2))
+    mujoco.mj_fullM(bare.model, bare.data, M0)
+    mujoco.mj_fullM(loaded.model, loaded.data, M1)
+    tip = bare.tip_position(bare.data.qpos)
+    assert M1[0, 0] - M0[0, 0] == pytest.approx(m_p * (tip[0] ** 2 + tip[1] ** 2), rel=1e-9)
+    assert M1[1, 1] - M0[1, 1] == pytest.approx(m_p * 0.3**2, rel=1e-9)
+    assert loaded.model.body_mass.sum() == pytest.approx(bare.model.body_mass.sum() + m_p)
+    with pytest.raises(ValueError, match="payload_kg"):
+        StationConfig(payload_kg=-1.0).validate()
