@@ -1,4 +1,4 @@
-"""Integration: the whole graph in lockstep on a short (3 s) task, through visforce launch."""
+"""Integration: the whole graph in lockstep on a short (4.7 s) task, through visforce launch."""
 
 from __future__ import annotations
 
@@ -11,6 +11,17 @@ import pytest
 
 from visforce_control.reports import load_run, run_metrics
 from visforce_tools.testing import wait_for
+
+# measured on this task (seed 0; both layouts give the same figures), 2026-12-17: first contact
+# 3.41 s (the seek of the constrained phase), touchdown 6.08 N, 0 separations, 0 steps without
+# contact, force RMS 0.268 N, image RMS 1.58 px. Limits: those figures + 25 %.
+LIMITS = {
+    "touchdown_peak_force_N": 7.6,
+    "separations": 0,
+    "contact_lost_steps": 0,
+    "force_rms_error_N": 0.335,
+    "image_rms_error_px": 1.98,
+}
 
 
 @pytest.mark.integration
@@ -26,7 +37,7 @@ def test_short_lockstep_task_tracks_force_and_image(ros, root, tmp_path, compose
             "launch",
             str(root / "config/launch/paper_demo.launch.yaml"),
             f"bag:={bag}",
-            "duration:=3.1",
+            "duration:=4.7",
             f"task:={root / 'config/tasks/short_constrained.yaml'}",
             f"compose:={compose}",
         ]
@@ -47,22 +58,14 @@ def test_short_lockstep_task_tracks_force_and_image(ros, root, tmp_path, compose
     rest = launch.stdout.read()
     s = load_run(bag)
     steps = np.round(s["t"] * 1000).astype(int)
-    assert steps.tolist() == list(range(3101)), f"{len(steps)} of 3101 steps recorded:\n{rest}"
-    m = run_metrics(s)  # free motion ends where the constrained phases begin (1.6 s)
-    print(
-        {
-            k: m[k]
-            for k in (
-                "force_rms_error_N",
-                "force_final_error_N",
-                "image_rms_error_px",
-                "image_max_error_px",
-                "contact_lost_steps",
-            )
-        }
-    )
-    assert m["force_rms_error_N"] <= 0.5 and m["force_final_error_N"] <= 0.5, m
-    assert m["image_max_error_px"] <= 3.0, m
+    assert steps.tolist() == list(range(4701)), f"{len(steps)} of 4701 steps recorded:\n{rest}"
+    m = run_metrics(s)
+    print({k: m[k] for k in LIMITS})
+    # the lockstep graph is deterministic (same seed, same bag, in either layout): the limits
+    # are the figures this task gave when they were set, plus a stated margin, so that a
+    # change of the controller's behaviour shows here
+    for key, limit in LIMITS.items():
+        assert m[key] <= limit, (key, m[key], limit, m)
     assert m["torque_saturated_fraction"] == 0.0
     phases = set(np.unique(s["phase"]).tolist())
     assert {0, 3} <= phases, f"INIT and CONSTRAINED expected, saw {phases}"

@@ -31,8 +31,25 @@ PAPER = (ROOT / "config" / "tasks" / "paper_constrained.yaml").read_text()
 START = (230.0, 100.0)  # where the sim's tool tip starts
 
 
+# a four-segment task for the validation tests (their segment indices refer to it)
+FOUR = """
+task:
+  name: four_segments
+  surface: {v_px: 136.0, tolerance_px: 0.5, overshoot_max_px: 3.0}
+  start: current
+  segments:
+    - {name: approach, type: free, duration_s: 3.0, to: [230.0, 136.0]}
+    - {name: settle, type: approach, duration_s: 2.0, to: [230.0, 136.0]}
+    - {name: push_out, type: constrained, duration_s: 3.0, to: [299.0, 136.0],
+       force_N: [0.0, 5.0]}
+    - {name: push_back, type: constrained, duration_s: 4.0, to: [230.0, 136.0],
+       force_N: [5.0, 7.5]}
+"""
+
+
 def paper_doc() -> dict:
-    return yaml.safe_load(PAPER)
+    """The four-segment task as a document, for editing."""
+    return yaml.safe_load(FOUR)
 
 
 @pytest.fixture(scope="module")
@@ -65,12 +82,13 @@ def test_blend_is_the_quintic_and_its_derivatives() -> None:
 def test_paper_task_timings(paper) -> None:
     task = paper.task
     assert task.name == "paper_constrained" and paper.duration_s == 12.0
-    phases = [paper.sample(t).phase for t in (0.0, 2.9, 3.0, 4.9, 5.0, 7.9, 8.0, 11.9, 12.0)]
-    assert phases == [1, 1, 2, 2, 3, 3, 3, 3, 3]
+    times = (0.0, 2.4, 2.5, 3.4, 3.5, 4.9, 5.0, 7.9, 8.0, 11.9, 12.0)
+    assert [paper.sample(t).phase for t in times] == [1, 1, 2, 2, 2, 2, 3, 3, 3, 3, 3]
     s0 = paper.sample(0.0)
     assert s0.x_sd == START and s0.x_sd_dot == (0.0, 0.0) and s0.lambda_d == 0.0
-    s3 = paper.sample(3.0)
-    assert s3.x_sd == pytest.approx((230.0, 136.0), abs=1e-12)  # on the surface line
+    # free motion stops 1.4 px short of the surface, the approach 0.1 px short, then on it
+    assert paper.sample(2.5).x_sd == pytest.approx((230.0, 134.6), abs=1e-12)
+    assert paper.sample(3.5).x_sd == pytest.approx((230.0, 135.9), abs=1e-12)
     s5 = paper.sample(5.0)
     assert s5.x_sd == pytest.approx((230.0, 136.0), abs=1e-12) and s5.lambda_d == 0.0
     s8 = paper.sample(8.0)
@@ -84,7 +102,7 @@ def test_paper_task_timings(paper) -> None:
     assert late.phase == PHASE_CONSTRAINED and late.x_sd == (230.0, 136.0)
     assert late.x_sd_dot == late.x_sd_ddot == (0.0, 0.0) and late.lambda_d_dot == 0.0
     assert late.lambda_d == 7.5
-    for t in (0.0, 3.0, 5.0, 8.0, 12.0):  # every junction is at rest
+    for t in (0.0, 2.5, 3.5, 5.0, 8.0, 12.0):  # every junction is at rest
         s = paper.sample(t)
         assert max(map(abs, s.x_sd_dot + s.x_sd_ddot)) < 1e-9 and abs(s.lambda_d_dot) < 1e-9
 
@@ -95,7 +113,7 @@ def _flat(s) -> list[float]:
 
 def test_c2_continuity_at_junctions_and_bounded_jerk(paper) -> None:
     eps = 1e-7
-    for tj in (3.0, 5.0, 8.0, 12.0):
+    for tj in (2.5, 3.5, 5.0, 8.0, 12.0):
         before, after = paper.sample(tj - eps), paper.sample(tj + eps)
         for a, b in zip(_flat(before), _flat(after), strict=True):
             assert abs(a - b) < 1e-4, (tj, _flat(before), _flat(after))

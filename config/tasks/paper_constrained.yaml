@@ -1,11 +1,18 @@
 # The 12 s task of Dean-Leon et al., section X-B, for the trajectory designer
 # (visforce_control designer, core visforce_control.trajectory).
 #
-#   0 - 3 s   free motion from wherever the tool tip is onto the surface v = 136 px
-#   3 - 5 s   still, in contact (2 s)
+#   0 - 3.5 s free motion from wherever the tool tip is onto the surface v = 136 px: fast to
+#             1.4 px short of it (2.5 s), then slowly to 0.1 px short (1 s)
+#   3.5 - 5 s onto the surface line and still there (contact is made in this span or just
+#             before it; the controller switches its force law on at contact)
 #   5 - 8 s   constrained: 0 -> 5 N normal force while u goes 230 -> 299 px
 #   8 - 12 s  constrained: 5 -> 7.5 N while u goes back 299 -> 230 px
 #   > 12 s    the end (230, 136) px and 7.5 N are held
+#
+# The paper's free motion ends on the surface at 3 s. Ending there at speed throws the tip
+# onto the steel wall (the estimated camera and arm leave the tip up to 0.3 px ahead of the
+# desired one at the end of a fast approach, and an impact costs about 4 N per mm/s): here the
+# approach slows down before the wall and reaches its line at rest.
 #
 # Task YAML format (every key; anything else is rejected, naming the key):
 #
@@ -55,9 +62,8 @@ task:
   surface: {v_px: 136.0, tolerance_px: 0.5, overshoot_max_px: 3.0}
   start: current            # in the sim the tool tip starts near (230, 100) px
   segments:
-    # onto the surface line: a target beyond it would press the wall under the free-motion
-    # law (its integral terms wind up); the controller seeks contact itself (seek_px)
-    - {name: approach, type: free, duration_s: 3.0, to: [230.0, 136.0]}
-    - {name: settle, type: approach, duration_s: 2.0, to: [230.0, 136.0]}
+    - {name: approach, type: free, duration_s: 2.5, to: [230.0, 134.6]}
+    - {name: near, type: approach, duration_s: 1.0, to: [230.0, 135.9]}
+    - {name: settle, type: approach, duration_s: 1.5, to: [230.0, 136.0]}
     - {name: push_out, type: constrained, duration_s: 3.0, to: [299.0, 136.0], force_N: [0.0, 5.0]}
     - {name: push_back, type: constrained, duration_s: 4.0, to: [230.0, 136.0], force_N: [5.0, 7.5]}

@@ -1,7 +1,8 @@
 """Adaptive image-based position/force control of a constrained robot: the ROS-free core.
 
 Dean-Leon, García-Valdovinos, Parra-Vega, Espinosa-Romero, "Visual servoing for constrained
-robots" (the paper in ``shared/papers``), sections VI-IX, as written, with these ingredients:
+robots: a new complete theoretical framework and its experimental validation", sections VI-IX,
+as written, with these ingredients:
 
 * the visual orthogonalization principle (eqs. 11-18): the nominal joint reference is the sum
   of a visual part projected on the surface tangent, Q J_Rinv_hat x_dot_r, and a force part
@@ -27,9 +28,12 @@ Conventions (documented deviations from the paper's notation):
 * lambda is the measured normal contact force, from the JR3: the wall's force on the tip is minus
   the sensor's reading (force of link 2 on the probe), rotated from the sensor frame (link 2,
   angle q1 + q2 about base z, known from the encoders) into the base frame, bias removed.
-* The regressor is Pinocchio's joint-torque regressor reduced to base parameters, evaluated at
-  (q, q_dot_r_hat, q_ddot_r_cont) (see :mod:`visforce_control.regressor`), plus the three
-  columns of J_hat^T B_t J_hat q_dot for a symmetric unknown B_t while in contact (eq. 1).
+* The regressor is eq. (25)'s y_r(q, q_dot, q_dot_r, q_ddot_r): H q_ddot_r + C(q, q_dot) q_dot_r
+  with C from the Christoffel symbols, reduced to base parameters (Pinocchio, see
+  :mod:`visforce_control.regressor`), plus the three columns of J_hat^T B_t J_hat q_dot for a
+  symmetric unknown B_t while in contact (eq. 1). Gamma is diagonal, Gamma_i = ``Gamma`` times
+  ``Gamma_scale`` of the column's group (inertial, B_t, sigma_12, Y_f): one gain per group in
+  the regressor's units.
 * Camera and encoders are fused for x_s between frames (30 Hz camera, 1 kHz loop): the
   estimated model predicts x_s_hat(q) = alpha_h_hat R(theta_hat) f_hat(q) + beta_s_hat from the
   encoders; every frame, captured at t_c, updates the offset r = x_s_cam(t_c) - x_s_hat(q(t_c))
@@ -37,37 +41,50 @@ Conventions (documented deviations from the paper's notation):
   delay the estimate; between frames x_s = x_s_hat(q) + r and x_s_dot = alpha_h_hat R J_hat
   q_dot. The offset absorbs the model's bias; what remains between frames is the change of
   that bias over one frame (about 10 % of the motion in 33 ms).
+* Joint velocity: Euler difference of the encoder positions through a 2nd-order Butterworth
+  low-pass (section X-A: 20 Hz; ``velocity_cutoff_hz``).
+* Contact is detected from the JR3 with hysteresis (``contact_on_N`` for ``contact_on_samples``
+  steps, off below ``contact_off_N`` for ``contact_off_samples``); the force terms act only
+  once it is: in free space the JR3 reads only the probe's inertia, which a force loop must
+  not feed back (section X-B: "once the tool-tip is in contact ... the control force term is
+  switched on").
+
+Additions to the paper's scheme, each one parameter with an off value (``make compare`` runs
+each at its off value; the README's table gives the figures):
+
+* Seek (``seek_speed_px_s`` > 0; 0 = off): a constrained phase that finds the tip short of the
+  wall (no contact detected) moves the desired position's depth along the image direction
+  into the wall at this speed from the designer's, until contact (at most ``SEEK_DEPTH_PX``
+  beyond): without it a tip that stopped a fraction of a pixel short would never engage the
+  force law. The touchdown force grows with the speed at impact, about 4 N per mm/s on the
+  simulated steel wall.
+* Force law from the approach phase (``force_from_approach``; false = off): contact detected in
+  an APPROACH phase switches the force terms on there too, tracking the contact floor below,
+  instead of leaving the free law to hold the tip against the wall until the constrained phase
+  (its image integrators then press or pull, and the tip leaves the wall).
+* Contact floor (``min_contact_force_N`` + ``contact_force_per_px_s`` |x_sd_dot|; 0 = off): a
+  force-controlled phase tracks max(lambda_d, floor): at lambda_d = 0, where the paper's force
+  ramps start, a stiff wall gives force control nothing to hold on to and the probe floats off.
+  Metrics still score against the designer's lambda_d.
+* Bumpless engagement (``engage_tau_s`` > 0; 0 = off): when the force terms come on (t0), the
+  tracked force starts at the measured lambda(t0) and blends into the one above,
+  w lambda(t0) + (1 - w) lambda_d with w = exp(-(t - t0) / engage_tau_s).
 * Camera-corrected image velocity (``offset_rate_tau_s`` > 0; 0 = off): x_s_dot from the
   estimated model is off by the camera/arm estimate error (10-30 % of the motion), which the
   per-frame position correction leaves as a tracking lag. The offset's drift rate between
   frames, low-passed with time constant ``offset_rate_tau_s``, is added to x_s_dot, capped at
   ``RATE_FRACTION`` (50 %) of the model velocity so that a stale rate cannot act when the
   motion stops (touchdown).
-* Joint velocity: Euler difference of the encoder positions through a 2nd-order Butterworth
-  low-pass (section X-A: 20 Hz; ``velocity_cutoff_hz``).
 
-* A constrained phase tracks max(lambda_d, ``min_contact_force_N`` + ``contact_force_per_px_s``
-  |x_sd_dot|): at lambda_d = 0, where the paper's force ramps start, a stiff wall gives force
-  control nothing to hold on to and the probe floats off the surface (``make compare``'s 20
-  random draws with a 0 N floor: 316 steps without contact on average, 2451 at worst; with
-  0.5 N: none). The speed term is for a wall whose friction pushes a sliding probe off
-  (MuJoCo's own friction cone does, see ``visforce_sim.contact_check``); the simulated wall
-  applies its Coulomb friction without that artefact and needs none (default 0). Metrics
-  still score against the designer's lambda_d. No task times or values enter: the floor
-  follows the desired image speed.
-* Bumpless engagement (``engage_tau_s`` > 0): when the force terms come on (t0), the tracked
-  force starts at the measured lambda(t0) and blends into the one above,
-  w lambda(t0) + (1 - w) lambda_d with w = exp(-(t - t0) / engage_tau_s). The free law leaves
-  the probe pressing with whatever its integrators built up (up to 7 N in
-  ``config/tasks/short_constrained.yaml``); a step from there to lambda_d springs it off the
-  wall (206 steps without contact in ``episode.run_episode`` of that task, engage_tau_s 0).
+Safety, not tuning: |det J_hat| is floored at ``DET_MIN`` (the law stays finite at the elbow
+singularity, where the torque limits then act) and theta_hat is kept within +-``THETA_MAX``.
 
 Phases: INIT (zero the JR3 bias under a high-gain joint PD, theta_hat = 0), FREE (Q = I,
-J_phi = 0), CONTACT (contact detected with hysteresis in a free phase; the free law still
-acts), CONSTRAINED (a constrained phase of the designer *and* contact detected: force terms
-on; before contact the free law seeks the surface ``seek_px`` beyond the target), HOLD
-(vision stale or lost: the reference freezes and x_s comes from the encoders), STOP
-(normal force above the limit: latched damping stop). Nothing here imports rclpy.
+J_phi = 0), CONTACT (contact detected in a phase without force terms; the free law still
+acts), CONSTRAINED (force terms on: a constrained phase of the designer, or an approach phase
+with ``force_from_approach``, *and* contact detected), HOLD (vision stale or lost: the
+reference freezes and x_s comes from the encoders), STOP (normal force above the limit:
+latched damping stop). Nothing here imports rclpy.
 """
 
 from __future__ import annotations
@@ -79,6 +96,7 @@ import numpy as np
 
 from visforce_control.planar import ArmCameraModel
 from visforce_control.regressor import BaseRegressor
+from visforce_control.trajectory import PHASE_APPROACH as TRAJECTORY_APPROACH
 from visforce_control.trajectory import PHASE_CONSTRAINED as TRAJECTORY_CONSTRAINED
 from visforce_sim.sensors import Butterworth2
 
@@ -86,6 +104,9 @@ PHASE_INIT, PHASE_FREE, PHASE_CONTACT, PHASE_CONSTRAINED, PHASE_HOLD, PHASE_STOP
 PHASE_NAMES = ("INIT", "FREE", "CONTACT", "CONSTRAINED", "HOLD", "STOP")
 HISTORY = 1024  # encoder history [steps] for latency-compensated vision fusion
 RATE_FRACTION = 0.5  # the camera's velocity correction is at most this fraction of the model's
+SEEK_DEPTH_PX = 3.0  # [px] a seek stops this far beyond the designer's position
+DET_MIN = 1e-4  # [m^2] |det J_hat| floor (|sin q2| ~ 1e-3): the law stays finite at the elbow
+THETA_MAX = 1e4  # |theta_hat| bound: a finiteness guard far outside any plausible estimate
 
 
 @dataclass(frozen=True)
@@ -101,7 +122,10 @@ class ControllerConfig:
     gamma_s2: float = 0.1  # (13)
     gamma_F1: float = 0.01  # (14)
     gamma_F2: float = 0.01  # (14)
-    Gamma: float = 0.01  # adaptation gain (28)
+    Gamma: float = 0.01  # adaptation gain (28): Gamma = diag(Gamma * Gamma_scale per group)
+    # per regressor group: inertial base parameters, contact viscous B_t, joint viscous
+    # sigma_12 (Theorem 2), LuGre Y_f (Theorem 2)
+    Gamma_scale: tuple[float, float, float, float] = (1.0, 1.0, 1.0, 1.0)
     kappa_s: float = 20.0  # (13) S_sd decay [1/s]
     kappa_F: float = 20.0  # (14) S_Fd decay [1/s]
     v_s: float = 50.0  # tanh slope of the visual split (21)
@@ -121,7 +145,8 @@ class ControllerConfig:
     min_contact_force_N: float = 0.5  # constrained phases track max(lambda_d, this ...
     contact_force_per_px_s: float = 0.0  # ... + this * |x_sd_dot|) [N per px/s] (sliding)
     engage_tau_s: float = 0.0  # [s] force law on: lambda_d starts at lambda (0: off)
-    seek_px: float = 1.0  # constrained phase before contact: free law, target this far into it
+    seek_speed_px_s: float = 0.0  # constrained phase without contact: seek the wall [px/s]
+    force_from_approach: bool = False  # force terms on at contact in approach phases too
     force_limit_N: float = 40.0  # stop above this normal force ...
     force_limit_samples: int = 20  # ... for this many steps (touchdown spikes are shorter)
     stop_damping: tuple[float, float] = (4.0, 0.4)  # [N m s/rad] in STOP
@@ -140,7 +165,8 @@ class ControllerConfig:
         "gamma_s2": (0.0, 100.0),
         "gamma_F1": (0.0, 100.0),
         "gamma_F2": (0.0, 100.0),
-        "Gamma": (0.0, 10.0),
+        "Gamma": (0.0, 1000.0),
+        "Gamma_scale": (0.0, 1e6),
         "kappa_s": (0.0, 1000.0),
         "kappa_F": (0.0, 1000.0),
         "v_s": (1e-3, 1e4),
@@ -162,7 +188,8 @@ class ControllerConfig:
         "min_contact_force_N": (0.0, 50.0),
         "contact_force_per_px_s": (0.0, 10.0),
         "engage_tau_s": (0.0, 10.0),
-        "seek_px": (0.0, 20.0),
+        "seek_speed_px_s": (0.0, 100.0),
+        "force_from_approach": (0, 1),
         "force_limit_samples": (1, 10000),
         "stop_damping": (0.0, 100.0),
         "vision_timeout_s": (0.001, 10.0),
@@ -199,6 +226,7 @@ class Desired:
     lambda_d_dot: float = 0.0
     constrained: bool = False
     active: bool = True  # False: no task (designer idle) -> hold where we are
+    approach: bool = False  # the designer's APPROACH phase: free motion expected to end in contact
 
     @classmethod
     def from_sample(cls, s: object) -> Desired:
@@ -211,6 +239,7 @@ class Desired:
             float(s.lambda_d),
             float(s.lambda_d_dot),
             s.phase == TRAJECTORY_CONSTRAINED,
+            approach=s.phase == TRAJECTORY_APPROACH,
         )
 
 
@@ -234,6 +263,14 @@ class Output:
     s_vf: float = 0.0
     s_q_hat: np.ndarray = field(default_factory=lambda: np.zeros(2))
     q_dot_r: np.ndarray = field(default_factory=lambda: np.zeros(2))
+    # the structure of eqs. (12), (16), (22), (27), as plain tuples (cheaper than arrays on
+    # the 1 kHz path): Q, the normalised J_phi (zero in free motion), the force part
+    # beta J_phi^T q_dot_rf of q_dot_r, q_ddot_r_cont, and the force terms of tau
+    Q: tuple[tuple[float, float], tuple[float, float]] = ((1.0, 0.0), (0.0, 1.0))
+    j_phi: tuple[float, float] = (0.0, 0.0)
+    q_dot_r_force: tuple[float, float] = (0.0, 0.0)
+    q_ddot_r: tuple[float, float] = (0.0, 0.0)
+    tau_force: tuple[float, float] = (0.0, 0.0)
     theta_hat: np.ndarray = field(default_factory=lambda: np.zeros(0))
     vision_age_s: float = math.inf
     in_contact: bool = False
@@ -292,6 +329,9 @@ class VisualForceController:
         self._A = tuple(float(x) for x in A.ravel())
         self._A_inv = tuple(float(x) for x in _inv2(A).ravel())
         self._Y = np.zeros((2, self.n_params))
+        c, p = self.cfg, self.Y_dyn.p
+        sizes = (p, 3, 2, 4) if c.theorem == 2 else (p, 3)
+        self._Gamma_dt = c.Gamma * c.dt * np.repeat(np.asarray(c.Gamma_scale[: len(sizes)]), sizes)
 
     def reset(self) -> None:
         c = self.cfg
@@ -333,6 +373,7 @@ class VisualForceController:
         self._stopped = False
         self._hold: Desired | None = None
         self._last_desired: Desired | None = None
+        self._z_guard: float | None = None  # [px] seek: the desired depth along i
 
     # ---- sensors ---------------------------------------------------------------------------
     def vision(self, t_capture: float, x_s: np.ndarray) -> bool:
@@ -438,6 +479,7 @@ class VisualForceController:
                     base.lambda_d,
                     0.0,
                     base.constrained,
+                    approach=base.approach,
                 )
             des = self._hold
         else:
@@ -487,16 +529,37 @@ class VisualForceController:
         xsd0, xsd1 = float(des.x_sd[0]), float(des.x_sd[1])
         vsd0, vsd1 = float(des.x_sd_dot[0]), float(des.x_sd_dot[1])
         asd0, asd1 = float(des.x_sd_ddot[0]), float(des.x_sd_ddot[1])
-        if des.constrained and not self._contact and c.seek_px > 0.0:
-            i0, i1 = -(a00 * n0 + a01 * n1), -(a10 * n0 + a11 * n1)  # image dir. into the wall
-            k = c.seek_px / math.hypot(i0, i1)
-            xsd0, xsd1 = xsd0 + k * i0, xsd1 + k * i1
         # fused image position and velocity (camera offset + encoder prediction), eqs. (7)-(9)
         fx, fy = l1 * c1 + l2 * c12, l1 * s1 + l2 * s12
         bs0, bs1 = float(m.beta_s[0]), float(m.beta_s[1])
         off0, off1 = float(self._offset[0]), float(self._offset[1])
         xs0 = a00 * fx + a01 * fy + bs0 + off0
         xs1 = a10 * fx + a11 * fy + bs1 + off1
+        # seek: a constrained phase without contact (the tip stopped short of the wall) moves
+        # the desired position's depth along the image direction into the wall at
+        # seek_speed_px_s from where the designer has it, until contact (the touchdown force
+        # grows with the speed at impact)
+        if c.seek_speed_px_s > 0.0 and des.constrained and not self._contact:
+            i0, i1 = -(a00 * n0 + a01 * n1), -(a10 * n0 + a11 * n1)  # image dir. into the wall
+            k = 1.0 / math.hypot(i0, i1)
+            i0, i1 = i0 * k, i1 * k
+            z_sd = i0 * xsd0 + i1 * xsd1
+            z_g = z_sd if self._z_guard is None else self._z_guard + c.seek_speed_px_s * dt
+            if z_g > z_sd:  # the creep leads the designer
+                vz = c.seek_speed_px_s
+                if z_g >= z_sd + SEEK_DEPTH_PX:  # no wall where expected: stop there
+                    z_g, vz = z_sd + SEEK_DEPTH_PX, 0.0
+                dz = z_g - z_sd
+                xsd0, xsd1 = xsd0 + dz * i0, xsd1 + dz * i1
+                dv = vz - (i0 * vsd0 + i1 * vsd1)
+                vsd0, vsd1 = vsd0 + dv * i0, vsd1 + dv * i1
+                da = -(i0 * asd0 + i1 * asd1)
+                asd0, asd1 = asd0 + da * i0, asd1 + da * i1
+            else:
+                z_g = z_sd
+            self._z_guard = z_g
+        else:
+            self._z_guard = None
         aj00, aj01 = a00 * j00 + a01 * j10, a00 * j01 + a01 * j11
         aj10, aj11 = a10 * j00 + a11 * j10, a10 * j01 + a11 * j11
         vs0, vs1 = aj00 * w0 + aj01 * w1, aj10 * w0 + aj11 * w1
@@ -530,7 +593,8 @@ class VisualForceController:
         xrr1 = asd1 - c.alpha * dxd1 - ks * Ssd1 - g1 * Sdl1 - g2 * math.tanh(c.v_s * Sdl1)
 
         # J_Rinv_hat = J_hat^-1 R^-1 alpha_h^-1 (10) and its time derivative -J^-1 J_dot J_Rinv
-        det = j00 * j11 - j01 * j10
+        det = j00 * j11 - j01 * j10  # l1 l2 sin(q2): the elbow singularity at 0
+        det = math.copysign(max(abs(det), DET_MIN), det)  # bounded J_hat^-1 (torque clips)
         ji00, ji01, ji10, ji11 = j11 / det, -j01 / det, -j10 / det, j00 / det
         ai00, ai01, ai10, ai11 = self._A_inv
         R00, R01 = ji00 * ai00 + ji01 * ai10, ji00 * ai01 + ji01 * ai11
@@ -544,7 +608,9 @@ class VisualForceController:
         # terms act only once contact is detected (hysteresis): before that a constrained
         # phase seeks the surface under the free-motion law (in free space the JR3 reads only
         # the probe's inertia, which a force loop must not feed back).
-        constrained = des.constrained and self._contact
+        constrained = self._contact and (
+            des.constrained or (des.approach and c.force_from_approach)
+        )
         if constrained and not self._constrained:  # t0 of the force manifold
             self._t0_F, self._dF, self._I_F, self._I_sgn_F, self._S_F0 = t, 0.0, 0.0, 0.0, 0.0
             self._engage_lam = lam  # the contact force the free law left
@@ -606,12 +672,17 @@ class VisualForceController:
         tau = Y @ theta  # (27) / (32)
         tau[0] -= self._Kd[0] * Sq0
         tau[1] -= self._Kd[1] * Sq1
+        tf0 = tf1 = 0.0
         if constrained:  # J_phi+^T (-lambda_d + eta dF) + beta J_phi (tanh + eta int sgn)
             kf = -lam_d + c.eta * self._dF
             kb = b * (math.tanh(c.v_f * S_Fdelta) + c.eta * self._I_sgn_F)
-            tau[0] += p0 * kf + e0 * kb
-            tau[1] += p1 * kf + e1 * kb
-        self.theta_hat = theta - (c.Gamma * dt) * (Y.T @ S_q)  # (28) / (33)
+            tf0, tf1 = p0 * kf + e0 * kb, p1 * kf + e1 * kb
+            tau[0] += tf0
+            tau[1] += tf1
+        theta = theta - self._Gamma_dt * (Y.T @ S_q)  # (28) / (33)
+        np.minimum(theta, THETA_MAX, out=theta)  # finite whatever the inputs did (np.clip
+        np.maximum(theta, -THETA_MAX, out=theta)  # costs 4 us here, these two 1 us)
+        self.theta_hat = theta
 
         return Output(
             tau=tau,
@@ -628,15 +699,22 @@ class VisualForceController:
             s_vf=S_vF,
             s_q_hat=S_q,
             q_dot_r=q_r_dot,
+            Q=((Q00, Q01), (Q01, Q11)),
+            j_phi=(e0, e1),
+            q_dot_r_force=(b * e0 * q_rf_dot, b * e1 * q_rf_dot),
+            q_ddot_r=(qrr0, qrr1),
+            tau_force=(tf0, tf1),
         )
 
     def _regressor(
         self, q, qd, q_r_dot, q_r_ddot, j00, j01, j10, j11, Sq0, Sq1, constrained: bool
     ) -> np.ndarray:
-        """[Y_b(q, q_r_dot, q_r_ddot) | J^T E J q_dot (B_t) | T2: diag(q_r_dot) | Y_f],
+        """[y_r(q, q_dot, q_r_dot, q_r_ddot) | J^T E J q_dot (B_t) | T2: diag(q_r_dot) | Y_f],
         filled into one buffer (the zero entries are never written)."""
         Y, p = self._Y, self.Y_dyn.p
-        Y[:, :p] = self.Y_dyn(q, q_r_dot, q_r_ddot)
+        Y[:, :p] = self.Y_dyn.y_r(
+            q, qd, q_r_dot, q_r_ddot
+        )  # (25): H q_ddot_r + C(q, q_dot) q_dot_r
         if constrained:  # viscous contact friction J^T B_t J q_dot, B_t symmetric, eq. (1)
             v0, v1 = j00 * qd[0] + j01 * qd[1], j10 * qd[0] + j11 * qd[1]
             Y[0, p], Y[1, p] = j00 * v0, j01 * v0

@@ -159,13 +159,17 @@ def main(argv: list[str] | None = None) -> int:
         latest.unlink()
     latest.symlink_to(run.name)
     keys = (
+        "first_contact_s",
+        "touchdown_peak_force_N",
+        "separations",
+        "contact_lost_steps",
         "force_rms_error_N",
+        "force_max_abs_error_N",
         "force_final_error_N",
         "image_rms_error_px",
         "image_max_error_px",
         "torque_max_abs_Nm",
         "torque_saturated_fraction",
-        "contact_lost_steps",
         "sim_time_s",
         "wall_time_s",
         "real_time_factor",

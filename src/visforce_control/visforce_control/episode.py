@@ -27,7 +27,7 @@ from visforce_control.constrained_control import (
     VisualForceController,
 )
 from visforce_control.metrics import constrained_metrics
-from visforce_control.trajectory import PHASE_CONSTRAINED, Task
+from visforce_control.trajectory import Task
 
 
 @dataclass
@@ -43,6 +43,7 @@ class EpisodeConfig:
     start_delay_s: float = 0.031  # the designer's: t_task = 0 at first capture + this
     camera_rate_hz: float = 30.0
     initial_q: tuple[float, float] = (-2.0866, 2.3787)
+    payload_kg: float = 0.0  # an unmodelled point mass at the tip (the plant only)
     controller: ControllerConfig = field(default_factory=ControllerConfig)
     baseline: bool = False  # non-adaptive PD image position + PI force (visforce_control.baseline)
 
@@ -70,6 +71,7 @@ def run_episode(ec: EpisodeConfig, progress=None) -> tuple[dict, dict]:
                 "initial_q": list(ec.initial_q),
                 "lugre.enabled": ec.lugre,
                 "jr3.noise_enabled": ec.jr3_noise,
+                "payload_kg": ec.payload_kg,
             }
         ),
         seed=ec.seed,
@@ -101,7 +103,7 @@ def run_episode(ec: EpisodeConfig, progress=None) -> tuple[dict, dict]:
         for k in (
             "t",
             "t_task",
-            "constrained",
+            "task_phase",
             "in_contact",
             "normal_force",
             "lambda_d",
@@ -113,6 +115,10 @@ def run_episode(ec: EpisodeConfig, progress=None) -> tuple[dict, dict]:
             "saturated",
             "phase",
             "q",
+            "q_dot",
+            "s_q_hat",
+            "q_dot_r",
+            "theta_hat",
         )
     }
     wall0 = time.perf_counter()
@@ -142,42 +148,33 @@ def run_episode(ec: EpisodeConfig, progress=None) -> tuple[dict, dict]:
                 traj = task.bind(tuple(uv)) if task.starts_at_current else task.bind()
                 start_k = kc + int(round(ec.start_delay_s / dt))
         started = traj is not None and k >= start_k
-        des = Desired.from_sample(traj.sample(t_task)) if started else None
+        sample = traj.sample(t_task) if started else None
+        des = Desired.from_sample(sample) if started else None
         out = ctrl.step(t, q, f, des)
         if started and out.phase != PHASE_HOLD:
             t_task += dt
         station.step(out.tau)
         log["t"].append(t)
         log["t_task"].append(t_task)
-        log["constrained"].append(bool(des is not None and des.constrained))
+        log["task_phase"].append(sample.phase if started else 0)
         log["in_contact"].append(gt.in_contact)
         log["normal_force"].append(gt.normal_force)
         log["lambda_d"].append(des.lambda_d if des is not None else 0.0)
         log["lambda_meas"].append(out.lambda_meas)
         log["marker_px"].append(gt.marker_pixel.copy())
-        log["x_sd"].append(des.x_sd if des is not None else gt.marker_pixel.copy())
+        log["x_sd"].append(des.x_sd if des is not None else (np.nan, np.nan))
         log["x_s"].append(out.x_s.copy())
         log["tau"].append(out.tau.copy())
         log["saturated"].append(out.saturated.copy())
         log["phase"].append(out.phase)
         log["q"].append(gt.q.copy())
+        log["q_dot"].append(gt.q_dot.copy())
+        log["s_q_hat"].append(out.s_q_hat.copy())
+        log["q_dot_r"].append(out.q_dot_r.copy())
+        log["theta_hat"].append(out.theta_hat.copy())
         if progress is not None and k % 500 == 0:
             progress(k, n)
     wall = time.perf_counter() - wall0
     series = {k: np.asarray(v) for k, v in log.items()}
-    free_end = sum(s.duration_s for s in task.segments if s.phase != PHASE_CONSTRAINED)
-    metrics = constrained_metrics(
-        series["t"],
-        series["t_task"],
-        series["constrained"],
-        series["in_contact"],
-        series["normal_force"],
-        series["lambda_d"],
-        series["marker_px"],
-        series["x_sd"],
-        series["tau"],
-        series["saturated"],
-        free_end_s=free_end,
-        wall_time_s=wall,
-    )
+    metrics = constrained_metrics(series, wall_time_s=wall)
     return metrics, series
