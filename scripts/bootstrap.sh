@@ -26,7 +26,8 @@ if [ ! -x "$VENV/bin/python" ] || [ "$(cat "$VENV/.visforce-req" 2>/dev/null)" !
   "$VENV/bin/python" -m pip install -q --disable-pip-version-check --upgrade pip
   "$VENV/bin/python" -m pip install -q --disable-pip-version-check -r requirements.lock
   # 2. The wheels' exported CMake files carry the wheel builder's include paths; point them
-  #    at this venv's Python headers and numpy (GUIDE.md section 1).
+  #    at this venv's Python headers and numpy (else CMake: "Imported target ... includes
+  #    non-existent path").
   "$VENV/bin/python" "$ROOT/scripts/fix_wheel_cmake.py" "$VENV"
   echo "$req_hash" > "$VENV/.visforce-req"
   rm -rf "$STAMPS"   # new wheels: rebuild everything

@@ -31,7 +31,8 @@
 
   Contact: only the tip-wall pair collides (every geom has contype = conaffinity = 0; the pair
   is explicit below) with condim 3, mu = 0.15, solref 0.004 1, default solimp,
-  solreffriction 0.3 1, elliptic cone, impratio 10, timestep 1 ms (GUIDE.md section 1).
+  solreffriction 0.3 1, elliptic cone, impratio 10, timestep 1 ms (the settings that gave a
+  smooth contact force here; the default solreffriction chattered).
   By default (contact.coulomb = applied) visforce_sim.station sets the pair's condim to 1 at
   load and applies the Coulomb friction itself, -mu lambda_n tanh(v_t / v_slip): MuJoCo's soft
   cone lifts a tip sliding under ~1 N off the wall every few ms (visforce_sim.contact_check).

@@ -30,7 +30,7 @@ from visforce_sim.model import ik
 from visforce_sim.station import Station, StationConfig
 
 SETTLE_S = 0.5  # push only, before the slide starts
-RAMP_S = 0.3  # sliding-speed ramp (a velocity step throws the tip off, GUIDE.md)
+RAMP_S = 0.3  # sliding-speed ramp (a velocity step throws the tip off the wall)
 KV = 30.0  # [N s/m] tangential velocity gain of the ideal controller
 
 

@@ -96,7 +96,7 @@ def build_pinocchio_model(path: str | os.PathLike | None = None):
     """Pinocchio model of the arm from the station MJCF, expressed in the robot base frame.
 
     The universe frame of the returned model is the base frame (x_b, z down); gravity is the
-    MJCF's ``<option gravity>`` rotated into it (Pinocchio ignores that option, GUIDE.md).
+    MJCF's ``<option gravity>`` rotated into it (Pinocchio's MJCF parser ignores that option).
     Frames ``tip``, ``marker`` and ``jr3`` (sites) are available via ``model.getFrameId``.
     Armature is zero in the MJCF, so ``pinocchio.crba`` equals MuJoCo's ``mj_fullM``.
 
