@@ -373,7 +373,7 @@ class VisualForceController:
         self._stopped = False
         self._hold: Desired | None = None
         self._last_desired: Desired | None = None
-        self._z_guard: float | None = None  # [px] seek: the desired depth along i
+        self._z_seek: float | None = None  # [px] seek: the desired depth along i
 
     # ---- sensors ---------------------------------------------------------------------------
     def vision(self, t_capture: float, x_s: np.ndarray) -> bool:
@@ -544,8 +544,8 @@ class VisualForceController:
             k = 1.0 / math.hypot(i0, i1)
             i0, i1 = i0 * k, i1 * k
             z_sd = i0 * xsd0 + i1 * xsd1
-            z_g = z_sd if self._z_guard is None else self._z_guard + c.seek_speed_px_s * dt
-            if z_g > z_sd:  # the creep leads the designer
+            z_g = z_sd if self._z_seek is None else self._z_seek + c.seek_speed_px_s * dt
+            if z_g > z_sd:  # the seek leads the designer
                 vz = c.seek_speed_px_s
                 if z_g >= z_sd + SEEK_DEPTH_PX:  # no wall where expected: stop there
                     z_g, vz = z_sd + SEEK_DEPTH_PX, 0.0
@@ -557,9 +557,9 @@ class VisualForceController:
                 asd0, asd1 = asd0 + da * i0, asd1 + da * i1
             else:
                 z_g = z_sd
-            self._z_guard = z_g
+            self._z_seek = z_g
         else:
-            self._z_guard = None
+            self._z_seek = None
         aj00, aj01 = a00 * j00 + a01 * j10, a00 * j01 + a01 * j11
         aj10, aj11 = a10 * j00 + a11 * j10, a10 * j01 + a11 * j11
         vs0, vs1 = aj00 * w0 + aj01 * w1, aj10 * w0 + aj11 * w1

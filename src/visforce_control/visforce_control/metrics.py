@@ -40,21 +40,6 @@ TOUCHDOWN_WINDOW_S = 0.5
 PHASE_IDLE, PHASE_CONSTRAINED = 0, 3
 FINAL_STEPS = 50
 
-DEFINITIONS = {
-    "first_contact_s": "task time of the first step with true contact, in any phase",
-    "touchdown_peak_force_N": f"peak true normal force within {TOUCHDOWN_WINDOW_S} s of the "
-    "first contact",
-    "contact_lost_steps": "steps without true contact from the first contact to the end",
-    "separations": "times the true contact opened after the first contact",
-    "force_rms_error_N": "RMS of true normal force - lambda_d over every constrained step",
-    "force_max_abs_error_N": "max |true normal force - lambda_d| over every constrained step",
-    "force_final_error_N": "|mean| of true normal force - lambda_d over the last 50 "
-    "constrained steps",
-    "image_rms_error_px": "RMS of |true marker pixel - x_sd| over every step with a task sample",
-    "image_max_error_px": "max |true marker pixel - x_sd| over every step with a task sample",
-    "torque_saturated_fraction": "fraction of all steps with a torque at its limit",
-}
-
 
 def constrained_metrics(s: Mapping[str, np.ndarray], wall_time_s: float | None = None) -> dict:
     """The metrics of one run (see the module doc); NaN or None where a quantity is undefined
