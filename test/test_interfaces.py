@@ -22,6 +22,7 @@ def _filled(name: str):
     if name == "ImageFeatures":
         m.status, m.reason = m.LOST, "occluded"
         m.ids, m.u, m.v = [7, 9], [100.25, 200.5], [50.125, 60.0625]
+        m.point_status = [m.TRACKING, m.LOST]
         m.quality, m.processing_time_s = 0.75, 0.0021
     elif name == "JointEffortCommand":
         m.name, m.effort = ["joint1", "joint2"], [1.5, -0.25]
@@ -47,10 +48,22 @@ def _filled(name: str):
         m.watchdog_state, m.rejected_commands, m.timeouts = m.WATCHDOG_TIMEOUT, 3, 1
     elif name == "VisualServoState":
         m.method, m.e_i = "sipvs", [0.01 * i for i in range(8)]
+        m.active, m.reason, m.point_ids = False, "3 of the 4 goal points tracked", [0, 1, 5]
         m.e_p = [0.12, -0.27, -0.16, 1.16, -0.54, -2.44]
         m.d_star_hat, m.theta_hat = 0.8, [1.2, 1.3, 1.4, 1.5]
         m.twist, m.twist_dot = [0.1] * 6, [-0.1] * 6
         m.lyapunov = 3.25
+    elif name == "JointVelocityCommand":
+        m.name, m.velocity = [f"joint_{i}" for i in range(1, 7)], [0.1, -0.2, 0.3, 0.0, 1.5, -2.5]
+    elif name == "EyeInHandGroundTruth":
+        m.q, m.q_dot = [0.1 * i for i in range(6)], [-0.01 * i for i in range(6)]
+        m.at_joint_limit = [False, True, False, False, False, False]
+        m.camera_in_goal.position.x, m.camera_in_goal.orientation.w = -0.25, 0.9
+        m.camera_in_goal.orientation.z = 0.4359
+        m.d_star, m.feature_ids = 0.6, [0, 1, 2, 3]
+        m.feature_u, m.feature_v = [300.5, 340.0, 340.0, 300.5], [220.0, 220.0, 260.0, 260.0]
+        m.feature_depth, m.feature_in_view = [0.6, 0.61, 0.62, 0.6], [True, True, False, True]
+        m.watchdog_state, m.rejected_commands, m.timeouts = m.WATCHDOG_TIMEOUT, 2, 1
     return m
 
 
@@ -67,6 +80,8 @@ def test_every_custom_message_crosses_processes(ros) -> None:
         "VisualForceControllerState",
         "ConstrainedGroundTruth",
         "VisualServoState",
+        "JointVelocityCommand",
+        "EyeInHandGroundTruth",
     ]:
         cls = getattr(vmsg, name)
         sent = _filled(name)

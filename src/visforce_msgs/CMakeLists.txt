@@ -14,6 +14,8 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/VisualForceControllerState.msg"
   "msg/ConstrainedGroundTruth.msg"
   "msg/VisualServoState.msg"
+  "msg/JointVelocityCommand.msg"
+  "msg/EyeInHandGroundTruth.msg"
   "srv/LoadTask.srv"
   DEPENDENCIES builtin_interfaces std_msgs geometry_msgs
 )

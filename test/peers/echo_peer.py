@@ -23,6 +23,8 @@ TYPES = [
     "VisualForceControllerState",
     "ConstrainedGroundTruth",
     "VisualServoState",
+    "JointVelocityCommand",
+    "EyeInHandGroundTruth",
 ]
 
 

@@ -6,7 +6,10 @@
 
 std_msgs/Header header
 
-string method                 # "ibvs", "pbvs", "2.5d" or "sipvs"
+string method                 # "ibvs", "pbvs", "vs25d" or "sipvs"
+bool active                   # false: the arm is held (too few points, no goal, ...): see reason
+string reason                 # why the law is not active, else ""
+uint32[] point_ids            # the tracked points the step used (the goal's ids)
 float64[] e_i                 # image error, 2k entries (x1, y1, x2, y2, ...), normalised units
 float64[6] e_p                # pose error [x/d*; u*phi] (eq. 11): x in units of d*, u*phi in rad
 float64 d_star_hat            # [m] estimate of the depth d* of the target plane (eq. 31)
