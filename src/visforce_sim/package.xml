@@ -3,7 +3,7 @@
 <package format="3">
   <name>visforce_sim</name>
   <version>0.1.0</version>
-  <description>MuJoCo simulation of the constrained-robot station: 2-DOF direct-drive arm, steel wall, JR3 wrench sensor, fixed camera, LuGre joint friction.</description>
+  <description>MuJoCo stations: the constrained robot (2-DOF direct-drive arm, steel wall, JR3 wrench sensor, fixed camera, LuGre joint friction) and the eye-in-hand Staubli TX90 with a wrist camera over a planar ArUco target.</description>
   <maintainer email="dev@visforce.invalid">visforce developers</maintainer>
   <license>Apache-2.0</license>
 

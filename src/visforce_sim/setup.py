@@ -31,11 +31,15 @@ setup(
     zip_safe=True,
     maintainer="visforce developers",
     maintainer_email="dev@visforce.invalid",
-    description="MuJoCo constrained-robot station (arm, wall, JR3, camera, LuGre).",
+    description=(
+        "MuJoCo stations: the constrained robot (arm, wall, JR3, camera, LuGre) and the "
+        "eye-in-hand TX90 with its wrist camera and planar target."
+    ),
     license="Apache-2.0",
     entry_points={
         "console_scripts": [
             "sim = visforce_sim.sim_node:main",
+            "eih_sim = visforce_sim.eih_sim_node:main",
             "echo_controller = visforce_sim.echo_controller:main",
             "sim_bench = visforce_sim.bench:main",
             "contact_check = visforce_sim.contact_check:main",

@@ -214,17 +214,7 @@ class CameraModel:
 
         k, r, p are row-major flat lists (9, 9, 12); d = 5 zeros (plumb_bob, no distortion).
         """
-        K = self.K
-        P = np.hstack([K, np.zeros((3, 1))])
-        return {
-            "width": self.params.width,
-            "height": self.params.height,
-            "distortion_model": "plumb_bob",
-            "d": [0.0] * 5,
-            "k": K.ravel().tolist(),
-            "r": np.eye(3).ravel().tolist(),
-            "p": P.ravel().tolist(),
-        }
+        return camera_info_fields(self.K, self.params.width, self.params.height)
 
     def apply_to_model(self, model, camera: str = "overhead") -> None:
         """Write this pose and fovy into an MjModel's camera (pos, quat, fovy).
@@ -328,3 +318,20 @@ class CameraRenderer:
             if self._renderer is not None:
                 self._renderer.close()
                 self._renderer = None
+
+
+def camera_info_fields(K: np.ndarray, width: int, height: int) -> dict:
+    """Fields of a sensor_msgs/CameraInfo of an undistorted pinhole camera with intrinsics K:
+    width, height, distortion_model, d, k, r, p (k, r, p row-major flat lists of 9, 9, 12;
+    d = 5 zeros, plumb_bob)."""
+    K = np.asarray(K, float)
+    P = np.hstack([K, np.zeros((3, 1))])
+    return {
+        "width": width,
+        "height": height,
+        "distortion_model": "plumb_bob",
+        "d": [0.0] * 5,
+        "k": K.ravel().tolist(),
+        "r": np.eye(3).ravel().tolist(),
+        "p": P.ravel().tolist(),
+    }

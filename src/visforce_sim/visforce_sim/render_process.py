@@ -1,14 +1,21 @@
 """Camera rendering in a separate process, so it never holds the physics' interpreter lock.
 
-:class:`ProcessRenderer` starts a worker process (``spawn``) that builds the same
-:class:`~visforce_sim.station.Station` model (same config: camera and wall poses are computed
-from it), renders frames for the qpos it is sent, and hands them back through shared memory.
-The 1 kHz loop only pickles a qpos and later copies one frame out of shared memory.
+:class:`ProcessRenderer` starts a worker process (``spawn``) that builds the same station
+model (same config: camera, wall and target poses are computed from it), renders frames for
+the qpos it is sent, and hands them back through shared memory. The 1 kHz loop only pickles a
+qpos and later copies one frame out of shared memory.
 
     renderer = ProcessRenderer(station_config_dict)
     job = renderer.submit(station.render_qpos())   # returns at once
     ...
     frame = job.result(timeout=5.0)                # (480, 640, 3) uint8, a copy
+
+``station`` says which station the worker builds (:data:`STATIONS`): ``"constrained"`` (the
+default: :class:`~visforce_sim.station.Station` from a ``StationConfig`` dict, camera
+``overhead``) or ``"eyeinhand"`` (:class:`~visforce_sim.eyeinhand.EyeInHandStation` from an
+``EyeInHandConfig`` dict, camera ``wrist``):
+
+    renderer = ProcessRenderer(eyeinhand_config_dict, station="eyeinhand")
 
 Rendering in a thread of the same process also works (``CameraRenderer``), but the physics
 then loses the interpreter for parts of every frame: measured p99 step lateness 3.6 ms
@@ -41,7 +48,33 @@ def _die_with_parent() -> None:
         ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG
 
 
-def _worker(conn: Any, shm_name: str, cfg: dict, shape: tuple[int, int, int]) -> None:
+#: the stations a worker can build
+STATIONS = ("constrained", "eyeinhand")
+
+
+def _build(kind: str, cfg: dict) -> Any:
+    """The station of ``kind`` from its config dict, and a renderer of its camera."""
+    if kind == "constrained":
+        from visforce_sim.station import CameraRenderer, Station, StationConfig
+
+        station = Station(StationConfig.from_dict(cfg))
+        return station, CameraRenderer
+    if kind == "eyeinhand":
+        from visforce_sim.camera import CameraRenderer
+        from visforce_sim.eyeinhand import CAMERA_NAME, EyeInHandConfig, EyeInHandStation
+
+        station = EyeInHandStation(EyeInHandConfig.from_dict(cfg))
+
+        def renderer(st: Any, width: int, height: int) -> Any:
+            return CameraRenderer(st, width=width, height=height, camera=CAMERA_NAME)
+
+        return station, renderer
+    raise ValueError(f"render: unknown station {kind!r}; choose from {', '.join(STATIONS)}")
+
+
+def _worker(
+    conn: Any, shm_name: str, cfg: dict, shape: tuple[int, int, int], kind: str = "constrained"
+) -> None:
     _die_with_parent()
     # Ctrl-C reaches the whole process group; the sim decides when rendering ends (it sends
     # None at close), so a stop request must not kill frames the sim still renders
@@ -50,13 +83,16 @@ def _worker(conn: Any, shm_name: str, cfg: dict, shape: tuple[int, int, int]) ->
     # Mesa's llvmpipe would render on every core at once, 30 times a second, preempting the
     # 1 kHz loop on a 2-core machine; one rasteriser thread leaves the other cores free.
     os.environ.setdefault("LP_NUM_THREADS", "1")
-    from visforce_sim.station import CameraRenderer, Station, StationConfig
-
     shm = shared_memory.SharedMemory(name=shm_name)
+    frames = None
     try:
         frames = np.ndarray((SLOTS, *shape), np.uint8, buffer=shm.buf)
-        station = Station(StationConfig.from_dict(cfg))
-        renderer = CameraRenderer(station, width=shape[1], height=shape[0])
+        try:
+            station, make_renderer = _build(kind, cfg)
+            renderer = make_renderer(station, width=shape[1], height=shape[0])
+        except Exception as exc:  # a bad config: tell the parent instead of dying silently
+            conn.send(("error", None, f"{type(exc).__name__}: {exc}"))
+            return
         renderer.render(station.render_qpos())  # GL context and first frame: ~0.2 s, now
         conn.send(("ready", None, None))
         while True:
@@ -99,7 +135,29 @@ class RenderJob:
 
 
 class ProcessRenderer:
-    def __init__(self, station_config: dict, width: int = 640, height: int = 480) -> None:
+    """Renders a station's camera in a worker process (see the module doc).
+
+    Args:
+        station_config: the station's config as a dict (``to_dict()`` or ROS parameters).
+        width, height: [px] frame size.
+        station: which station the worker builds, one of :data:`STATIONS` (default
+            ``"constrained"``, the Dean-Leon station; ``"eyeinhand"``: the TX90).
+
+    Raises:
+        ValueError: an unknown ``station``.
+        RuntimeError: the worker did not start (its error, e.g. a bad config, is included).
+    """
+
+    def __init__(
+        self,
+        station_config: dict,
+        width: int = 640,
+        height: int = 480,
+        station: str = "constrained",
+    ) -> None:
+        if station not in STATIONS:
+            raise ValueError(f"render: unknown station {station!r}; choose from {STATIONS}")
+        self.station = station
         self.shape = (height, width, 3)
         size = SLOTS * height * width * 3
         self._shm = shared_memory.SharedMemory(create=True, size=size)
@@ -108,7 +166,7 @@ class ProcessRenderer:
         self._conn, child = ctx.Pipe()
         self._proc = ctx.Process(
             target=_worker,
-            args=(child, self._shm.name, station_config, self.shape),
+            args=(child, self._shm.name, station_config, self.shape, station),
             daemon=True,
             name="visforce-render",
         )
@@ -122,9 +180,14 @@ class ProcessRenderer:
         self._next_job = 0
         self._status: dict[int, str | None] = {}  # job -> None (pending) | "" (ok) | error
         if not self._conn.poll(60.0):
+            self.close()
             raise RuntimeError("render process did not start within 60 s")
-        kind, _, err = self._conn.recv()
-        if kind != "ready":
+        try:
+            status, _, err = self._conn.recv()
+        except EOFError:
+            status, err = "error", "it exited"
+        if status != "ready":
+            self.close()
             raise RuntimeError(f"render process failed to start: {err}")
 
     @property

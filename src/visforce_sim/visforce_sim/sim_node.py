@@ -32,6 +32,7 @@ renderer is still busy is skipped (a queue would only add latency).
 
 from __future__ import annotations
 
+import contextlib
 import time
 from typing import Any
 
@@ -58,18 +59,10 @@ NS_PER_STEP = 1_000_000  # 1 ms physics / control period
 DT = 1e-3
 RESYNC_WINDOW_NS = 50 * NS_PER_STEP  # degraded lockstep: answers this recent resume lockstep
 
-PARAMS = [
+#: the parameters of every station's node: clocks, start, watchdog timing, camera pipeline
+COMMON_PARAMS = [
     P("clock_mode", "lockstep", "lockstep or realtime", choices=("lockstep", "realtime")),
-    P("seed", 0, "random seed for sensor noise and JR3 bias", 0, 2**31 - 1),
     P("max_duration_s", 0.0, "stop stepping at this sim time (0: never) [s]", 0.0, 1e6),
-    P(
-        "initial_q",
-        [-2.0866, 2.3787],
-        "joint positions at start and reset [rad]",
-        -3.2,
-        3.2,
-        length=2,
-    ),
     P("publish_ground_truth", True, "publish /sim/ground_truth (tests and reports only)"),
     P("lockstep.command_timeout_s", 0.25, "wall wait for the answering command [s]", 1e-3, 60.0),
     P(
@@ -134,6 +127,19 @@ PARAMS = [
         1,
         SLOTS,
     ),
+]
+#: the constrained station's own
+PARAMS = [
+    *COMMON_PARAMS,
+    P("seed", 0, "random seed for sensor noise and JR3 bias", 0, 2**31 - 1),
+    P(
+        "initial_q",
+        [-2.0866, 2.3787],
+        "joint positions at start and reset [rad]",
+        -3.2,
+        3.2,
+        length=2,
+    ),
     P("jr3.noise_enabled", True, "Gaussian noise on the JR3 output"),
     P("jr3.force_noise_std", 0.05, "JR3 force noise std per axis [N]", 0.0, 10.0),
     P("jr3.torque_noise_std", 0.0025, "JR3 torque noise std per axis [N*m]", 0.0, 1.0),
@@ -179,9 +185,19 @@ def stamp_of(ns: int) -> Time:
 
 
 class SimNode(Node):
+    """The station's ROS shell. The clocks, the lockstep protocol, the watchdog, the camera
+    pipeline and the realtime loop are here; what is the station's own (its core, its
+    messages, its command) is in the methods a subclass overrides (see
+    :mod:`visforce_sim.eih_sim_node`): ``PARAMS``, ``_make_station``, ``_create_io``,
+    ``_publish_station_state``, ``_command_values``, ``_camera_info_dict``, ``_make_renderer``,
+    ``_true_qdot``, ``_station_config``."""
+
+    PARAMS = PARAMS
+    NODE_NAME = "sim"
+
     def __init__(self, **kwargs: Any) -> None:
-        super().__init__("sim", **kwargs)
-        self.p = declare(self, PARAMS, self._on_param_change)
+        super().__init__(self.NODE_NAME, **kwargs)
+        self.p = declare(self, self.PARAMS, self._on_param_change)
         self.lockstep = self.p["clock_mode"] == "lockstep"
         self._wait_topics = self._parse_wait_topics(self.p["lockstep.wait_for_topics"])
         self._make_station()
@@ -191,33 +207,23 @@ class SimNode(Node):
         # 50 ms, config/fastdds.xml) before it falls out of the queue
         reliable = QoSProfile(depth=5000, reliability=ReliabilityPolicy.RELIABLE)
         self.pub_clock = self.create_publisher(Clock, "/clock", reliable)
-        self.pub_js = self.create_publisher(JointState, "joint_states", reliable)
-        self.pub_wrench = self.create_publisher(WrenchStamped, "jr3/wrench", reliable)
-        self.pub_gt = self.create_publisher(ConstrainedGroundTruth, "sim/ground_truth", reliable)
         self.pub_img = self.create_publisher(Image, "camera/image_raw", QoSProfile(depth=10))
         self.pub_info = self.create_publisher(
             CameraInfo, "camera/camera_info", QoSProfile(depth=10)
         )
-        self._sub_cmd = self.create_subscription(
-            JointEffortCommand, "joint_effort_cmd", self._on_command, reliable
-        )
+        self._create_io(reliable)
         self.create_service(Trigger, "sim/reset", self._on_reset)
 
         # a new message per publish: inside a container with intra-process delivery
         # (visforce_tools.intra) the subscribers get the very object
         self._joint_names = list(self.station.joint_names)
 
-        self._renderer = ProcessRenderer(self._station_cfg) if self.p["camera.enabled"] else None
+        self._renderer: ProcessRenderer | None = None
         # realtime only: in lockstep a FIFO sim gains nothing and starves the recorder
         problem = None if self.lockstep else set_fifo_priority(int(self.p["sched_priority"]))
         if problem:
             self.get_logger().warn(f"sched_priority: {problem}")
-        if self._renderer is not None and not self.lockstep:  # its GL threads inherit it
-            problem = set_fifo_priority(
-                int(self.p["camera.render_priority"]), self._renderer.pid, reset_on_fork=False
-            )
-            if problem:
-                self.get_logger().warn(f"camera.render_priority: {problem}")
+        self._start_renderer()
         self.lateness: list[float] = []  # realtime: lateness of each step [s]
         self.frames_dropped = 0
 
@@ -228,15 +234,42 @@ class SimNode(Node):
             self._timer = self.create_timer(0.002, self._lockstep_watch)
         self.get_logger().info(
             f"station ready: {self.p['clock_mode']} clock, camera "
-            f"{'on' if self._renderer else 'off'}, LuGre "
-            f"{'on' if self.p['lugre.enabled'] else 'off'}, seed {self.p['seed']}"
+            f"{'on' if self._renderer else 'off'}, {self._describe()}"
         )
+
+    # ---- the station's own: overridden by another station's node --------------------------
+    def _describe(self) -> str:
+        return f"LuGre {'on' if self.p['lugre.enabled'] else 'off'}, seed {self.p['seed']}"
+
+    def _station_config(self, values: dict[str, Any]) -> dict[str, Any]:
+        """The core's config dict from parameter values."""
+        cfg = {k: v for k, v in values.items() if k.split(".")[0] in ("lugre", "jr3", "contact")}
+        cfg["initial_q"] = values["initial_q"]
+        return cfg
+
+    def _create_io(self, reliable: QoSProfile) -> None:
+        """The station's own publishers and its command subscription (``self._sub_cmd``)."""
+        self.pub_js = self.create_publisher(JointState, "joint_states", reliable)
+        self.pub_wrench = self.create_publisher(WrenchStamped, "jr3/wrench", reliable)
+        self.pub_gt = self.create_publisher(ConstrainedGroundTruth, "sim/ground_truth", reliable)
+        self._sub_cmd = self.create_subscription(
+            JointEffortCommand, "joint_effort_cmd", self._on_command, reliable
+        )
+
+    def _make_renderer(self) -> ProcessRenderer:
+        return ProcessRenderer(self._station_cfg)
+
+    def _command_values(self, msg: Any) -> Any:
+        """The command's values (torques here)."""
+        return msg.effort
+
+    def _camera_info_dict(self) -> dict:
+        return self.station.camera.camera_info
 
     # ---- configuration --------------------------------------------------------------------
     def _make_station(self) -> None:
         """(Re)build the core from the current parameters (at start and on /sim/reset)."""
-        cfg = {k: v for k, v in self.p.items() if k.split(".")[0] in ("lugre", "jr3", "contact")}
-        cfg["initial_q"] = self.p["initial_q"]
+        cfg = self._station_config(self.p)
         self._station_cfg = cfg
         self.station = Station(StationConfig.from_dict(cfg), seed=int(self.p["seed"]))
         self.watchdog = Watchdog(
@@ -247,12 +280,21 @@ class SimNode(Node):
                 tau_limit=tuple(self.station.cfg.tau_limit),
             )
         )
+        self._reset_stepping()
+
+    def _reset_stepping(self) -> None:
         self._k = 0  # step index of the state last published
         self._answered = False  # lockstep: state k answered?
+        self._state_stamp: tuple[int, int] | None = None  # (sec, nanosec) of state k, once sent
         self._state_wall = time.monotonic()
         self._started = False  # lockstep: a first command arrived (or start timeout passed)
         self._degraded = False  # lockstep: no controller answering, stepping on wall time
         self._stopped = False
+        # frames in flight belong to the old run: collect them (a render takes milliseconds),
+        # so that the renderer frees their slots, and publish none of them
+        for _, _, job in getattr(self, "_pending", ()):
+            with contextlib.suppress(Exception):
+                job.result(timeout=10.0)
         self._pending: list[tuple[int, int, RenderJob]] = []  # (publish step, capture ns, job)
 
     def _on_param_change(self, changed: dict[str, Any]) -> str | None:
@@ -260,14 +302,13 @@ class SimNode(Node):
         if fixed:
             return f"{', '.join(sorted(fixed))}: only at start (restart the node to change it)"
         try:  # station settings must form a valid config; they apply at the next /sim/reset
-            trial = {**self.p, **changed}
-            cfg = {
-                k: v for k, v in trial.items() if k.split(".")[0] in ("lugre", "jr3", "contact")
-            }
-            StationConfig.from_dict({**cfg, "initial_q": trial["initial_q"]})
+            self._check_config(self._station_config({**self.p, **changed}))
         except ValueError as exc:
             return str(exc)
         return None
+
+    def _check_config(self, cfg: dict[str, Any]) -> None:
+        StationConfig.from_dict(cfg)
 
     # ---- stepping -------------------------------------------------------------------------
     def _step(self, tau: np.ndarray) -> None:
@@ -329,6 +370,10 @@ class SimNode(Node):
             self.watchdog.state_sent(self._state_wall)
         if self.lockstep:
             self.pub_clock.publish(_clock(clock=stamp))
+        self._publish_station_state(stamp)
+
+    def _publish_station_state(self, stamp: Time) -> None:
+        """The station's state messages of this step (all stamped ``stamp``)."""
         # the wrench first: a realtime controller answers each joint state as it arrives,
         # with the latest wrench, which is then the same step's
         f, t = self.station.wrench()
@@ -398,7 +443,7 @@ class SimNode(Node):
             self.pub_info.publish(info)
 
     def _camera_info_msg(self) -> CameraInfo:
-        ci = self.station.camera.camera_info
+        ci = self._camera_info_dict()
         m = CameraInfo()
         m.header.frame_id = "camera_optical"
         m.width, m.height = int(ci["width"]), int(ci["height"])
@@ -409,7 +454,7 @@ class SimNode(Node):
     # ---- commands and watchdog ---------------------------------------------------------
     def _on_command(self, msg: JointEffortCommand) -> None:
         if not self.lockstep:
-            if self.watchdog.command(msg.name, msg.effort, time.monotonic()):
+            if self.watchdog.command(msg.name, self._command_values(msg), time.monotonic()):
                 self._answered = True  # (any valid command: the latest is the one applied)
             else:
                 self._log_rejected()
@@ -425,7 +470,7 @@ class SimNode(Node):
         if self._answered or self._stopped:
             return
         self._answered = True
-        ok, tau = self.watchdog.check(msg.name, msg.effort, self._true_qdot())
+        ok, tau = self.watchdog.check(msg.name, self._command_values(msg), self._true_qdot())
         if not ok:
             self._log_rejected()
         if self._degraded:
@@ -436,8 +481,8 @@ class SimNode(Node):
 
     def _log_rejected(self) -> None:
         self.get_logger().warn(
-            f"/joint_effort_cmd rejected ({self.watchdog.rejected} so far): "
-            f"{self.watchdog.reason}; applying the safe torque",
+            f"{self._sub_cmd.topic_name} rejected ({self.watchdog.rejected} so far): "
+            f"{self.watchdog.reason}; applying the safe command",
             throttle_duration_sec=1.0,
         )
 
@@ -542,7 +587,7 @@ class SimNode(Node):
             return
         if not self._degraded:
             self.watchdog.timeout(
-                f"timeout: no /joint_effort_cmd for t = {self.station.time:.3f} s "
+                f"timeout: no {self._sub_cmd.topic_name} for t = {self.station.time:.3f} s "
                 f"within {limit:.3f} s"
             )
             self.get_logger().warn(
@@ -594,8 +639,32 @@ class SimNode(Node):
             if len(self.lateness) >= 200_000:
                 del self.lateness[:100_000]
 
+    def _start_renderer(self) -> None:
+        """(Re)start the render process for the current station config (camera on)."""
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
+        if not self.p["camera.enabled"]:
+            return
+        self._render_cfg = dict(self._station_cfg)
+        self._renderer = self._make_renderer()
+        if not self.lockstep:  # its GL threads inherit it
+            problem = set_fifo_priority(
+                int(self.p["camera.render_priority"]), self._renderer.pid, reset_on_fork=False
+            )
+            if problem:
+                self.get_logger().warn(f"camera.render_priority: {problem}")
+
     def _on_reset(self, _req: Trigger.Request, resp: Trigger.Response) -> Trigger.Response:
         self._make_station()
+        if self._renderer is not None and self._station_cfg != self._render_cfg:
+            # the scene changed (camera, target, ...): render it, not the one of the start
+            self.get_logger().info("sim/reset: the station config changed; renderer restarts")
+            try:
+                self._start_renderer()
+            except RuntimeError as exc:
+                self.get_logger().error(f"sim/reset: renderer restart failed ({exc}); camera off")
+                self._renderer = None
         self._t_created, self._graph_ready_at = time.monotonic(), None
         self._first_published = not self.lockstep
         if not self.lockstep:

@@ -197,15 +197,16 @@ class StationConfig:
 
     def to_dict(self) -> dict[str, Any]:
         """Nested plain dict (tuples as lists), the inverse of :meth:`from_dict`."""
+        return config_to_dict(self)
 
-        def conv(v: Any) -> Any:
-            if dataclasses.is_dataclass(v):
-                return {f.name: conv(getattr(v, f.name)) for f in dataclasses.fields(v)}
-            if isinstance(v, tuple):
-                return list(v)
-            return v
 
-        return conv(self)
+def config_to_dict(v: Any) -> Any:
+    """A config dataclass as a nested plain dict (tuples as lists)."""
+    if dataclasses.is_dataclass(v):
+        return {f.name: config_to_dict(getattr(v, f.name)) for f in dataclasses.fields(v)}
+    if isinstance(v, tuple):
+        return list(v)
+    return v
 
 
 def _nest(d: Any) -> Any:

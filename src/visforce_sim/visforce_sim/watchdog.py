@@ -46,12 +46,15 @@ class WatchdogConfig:
         timeout: [s] a valid command older than this (and no newer one) -> TIMEOUT (> 0).
         damping: [N m s/rad] k_d per joint of the safe torque -k_d q_dot (>= 0).
         tau_limit: [N m] saturation of the safe torque per joint (> 0).
+        value_name: the command's value field, as reasons name it ("effort"; a velocity
+            drive: "velocity", with damping 0 so that its safe command is zero velocity).
     """
 
     joint_names: tuple[str, ...] = ("joint1", "joint2")
     timeout: float = 0.005
     damping: tuple[float, ...] = (2.0, 0.5)
     tau_limit: tuple[float, ...] = (7.16, 3.82)
+    value_name: str = "effort"
 
     def validate(self, prefix: str = "watchdog") -> None:
         """Raise ValueError naming the first malformed field."""
@@ -112,6 +115,7 @@ class Watchdog:
         self.config.validate()
         n = len(self.config.joint_names)
         self._names = tuple(self.config.joint_names)
+        self._field = self.config.value_name
         self._kd = np.asarray(self.config.damping, float)
         self._lim = np.asarray(self.config.tau_limit, float)
         self._cmd = np.zeros(n)
@@ -139,7 +143,7 @@ class Watchdog:
         try:  # plain floats: a numpy conversion and per-element checks cost 10x on 2 values
             vals = [float(x) for x in efforts]
         except (TypeError, ValueError):
-            return None, f"effort: not a list of numbers: {efforts!r}"
+            return None, f"{self._field}: not a list of numbers: {efforts!r}"
         n = len(self._names)
         if len(names) != n:
             return None, f"name: expected {n} joint names {list(self._names)}, got {names!r}"
@@ -152,10 +156,13 @@ class Watchdog:
             bad = [s for s in names if s not in self._names]
             return None, f"name: unknown joint(s) {bad!r}, expected {list(self._names)}"
         if len(vals) != n:
-            return None, f"effort: expected {n} values (one per name), got {len(vals)}: {vals!r}"
+            return (
+                None,
+                f"{self._field}: expected {n} values (one per name), got {len(vals)}: {vals!r}",
+            )
         for i, v in enumerate(vals):
             if not math.isfinite(v):
-                return None, f"effort[{i}] ({self._names[i]}): not finite ({v!r})"
+                return None, f"{self._field}[{i}] ({self._names[i]}): not finite ({v!r})"
         return np.array(vals), ""
 
     def command(self, names: Sequence[str], efforts: Sequence[float], now: float) -> bool:
