@@ -31,13 +31,18 @@ setup(
     zip_safe=True,
     maintainer="visforce developers",
     maintainer_email="dev@visforce.invalid",
-    description="30 Hz image-feature tracking for the fixed camera.",
+    description=(
+        "30 Hz image-feature tracking: the tool-tip marker of the fixed camera and the "
+        "ArUco target's corner points of the eye-in-hand camera."
+    ),
     license="Apache-2.0",
     entry_points={
         "console_scripts": [
             "tracker = visforce_vision.tracker_node:main",
             "tracker_offline = visforce_vision.offline:main",
             "tracker_bench = visforce_vision.bench:main",
+            "point_tracker = visforce_vision.point_tracker_node:main",
+            "point_tracker_bench = visforce_vision.point_bench:main",
         ],
     },
 )

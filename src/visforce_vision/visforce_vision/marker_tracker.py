@@ -234,3 +234,22 @@ def as_image(
         raise ValueError(f"data: {buf.size} bytes, expected step*height = {step * height}")
     rows = buf.reshape(height, step)[:, : width * ch]
     return rows.reshape(height, width, ch) if ch > 1 else rows
+
+
+def as_rgb(
+    data: bytes | bytearray | memoryview | np.ndarray,
+    width: int,
+    height: int,
+    step: int,
+    encoding: str,
+) -> np.ndarray:
+    """A writable HxWx3 RGB copy of a raw image buffer (for drawing a debug image).
+
+    Raises ValueError as :func:`as_image` does.
+    """
+    frame = as_image(data, width, height, step, encoding)
+    if encoding == "mono8":
+        return cv2.cvtColor(frame, cv2.COLOR_GRAY2RGB)
+    if encoding == "bgr8":
+        return cv2.cvtColor(frame, cv2.COLOR_BGR2RGB)
+    return np.array(frame)

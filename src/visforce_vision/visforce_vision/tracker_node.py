@@ -17,7 +17,6 @@ from __future__ import annotations
 from typing import Any
 
 import cv2
-import numpy as np
 from rclpy.node import Node
 from rclpy.qos import QoSProfile
 from sensor_msgs.msg import CameraInfo, Image
@@ -26,7 +25,7 @@ from visforce_msgs.msg import ImageFeatures
 from visforce_tools.node_main import run_node
 from visforce_tools.params import P, declare
 from visforce_tools.rt import set_fifo_priority
-from visforce_vision.marker_tracker import ERROR, TRACKING, MarkerTracker, TrackerConfig, as_image
+from visforce_vision.marker_tracker import ERROR, TRACKING, MarkerTracker, TrackerConfig, as_rgb
 
 PARAMS = [
     P("h_lo", 170, "hue band start [0..179]; h_lo > h_hi wraps through 0 (red)", 0, 179),
@@ -98,13 +97,7 @@ class TrackerNode(Node):
             self.pub_debug.publish(self._debug(img, det))
 
     def _debug(self, img: Image, det: Any) -> Image:
-        frame = as_image(img.data, img.width, img.height, img.step, img.encoding)
-        if img.encoding == "mono8":
-            rgb = cv2.cvtColor(frame, cv2.COLOR_GRAY2RGB)
-        elif img.encoding == "bgr8":
-            rgb = cv2.cvtColor(frame, cv2.COLOR_BGR2RGB)
-        else:
-            rgb = np.array(frame)
+        rgb = as_rgb(img.data, img.width, img.height, img.step, img.encoding)
         x, y, w, h = det.roi
         cv2.rectangle(rgb, (x, y), (x + w - 1, y + h - 1), (0, 255, 255), 1)
         if det.status == TRACKING:
