@@ -104,7 +104,7 @@ def test_to_dict_and_yaml_like_ros2_topic_echo():
     expected = (
         "header:\n  stamp:\n    sec: 3\n    nanosec: 0\n  frame_id: cam\n"
         "status: 0\nreason: ''\nids:\n- 7\n- 8\nu:\n- 1.5\n- 2.5\nv:\n- 3.0\n- 4.0\n"
-        "quality: 0.75\nprocessing_time_s: 0.0\n---\n"
+        "point_status: []\nquality: 0.75\nprocessing_time_s: 0.0\n---\n"
     )
     assert msgutil.format_echo(image_features(3)) == expected
     # fixed-size arrays come from rclpy as numpy arrays: rendered as plain lists
@@ -134,7 +134,7 @@ def test_truncation_no_arr_and_csv():
         ConstrainedGroundTruth(), no_arr=True
     )
     small = image_features(1)
-    assert msgutil.format_echo(small, csv=True) == "1,0,cam,0,,7,8,1.5,2.5,3.0,4.0,0.75,0.0\n"
+    assert msgutil.format_echo(small, csv=True) == "1,0,cam,0,,7,8,1.5,2.5,3.0,4.0,,0.75,0.0\n"
     assert msgutil.message_to_csv(msg, truncate_length=2).split(",")[6:9] == ["0.0", "1.0", "..."]
     assert msgutil.format_echo(small.u, csv=True) == "1.5,2.5\n"
     assert msgutil.format_echo(small.u) == "- 1.5\n- 2.5\n---\n"
@@ -384,7 +384,7 @@ def test_echo_custom_type_fields_csv_qos_and_errors(ros):
     assert code == 0, err
     assert out == "- 1.5\n- 2.5\n---\n"
     code, out, err = finish(csv)
-    assert code == 0 and out == "5,0,cam,0,,7,8,1.5,2.5,3.0,4.0,0.75,0.0\n", (out, err)
+    assert code == 0 and out == "5,0,cam,0,,7,8,1.5,2.5,3.0,4.0,,0.75,0.0\n", (out, err)
     code, out, err = finish(field_csv)
     assert code == 0 and out == "1.5,2.5\n", (out, err)
     code, out, err = finish(index)

@@ -70,11 +70,18 @@ def test_overrides_go_to_their_component() -> None:
 
 
 @pytest.mark.unit
-def test_shared_arguments_keep_files_and_topic_remaps_only() -> None:
+def test_shared_arguments_keep_files_topic_remaps_and_the_namespace() -> None:
     argv = ["container", "--foo", "--ros-args", "-r", "__node:=station", "--params-file", "a.yaml"]
     argv += ["-p", "components:=[x]", "-r", "chatter:=/words", "-r", "talker:__ns:=/x"]
     argv += ["--remap", "__ns:=/demo", "--log-level", "debug", "--", "-r", "after:=end"]
-    assert shared_ros_args(argv) == ["--params-file", "a.yaml", "-r", "chatter:=/words"]
+    assert shared_ros_args(argv) == [
+        "--params-file",
+        "a.yaml",
+        "-r",
+        "chatter:=/words",
+        "-r",
+        "__ns:=/demo",
+    ]
 
 
 @pytest.mark.node
@@ -85,7 +92,8 @@ def test_every_registered_component_is_a_node_class() -> None:
 
     for pkg in ("visforce_tools", "visforce_sim", "visforce_control", "visforce_vision"):
         table = importlib.import_module(pkg).COMPONENTS
-        for comp in parse_components([f"{pkg}::{cls}" for cls in table]):
+        # named after the class: two stations' sims are both called "sim"
+        for comp in parse_components([f"{cls.lower()}={pkg}::{cls}" for cls in table]):
             cls = getattr(importlib.import_module(comp.module), comp.class_name)
             assert issubclass(cls, Node), comp.spec
 

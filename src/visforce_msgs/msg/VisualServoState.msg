@@ -16,4 +16,5 @@ float64 d_star_hat            # [m] estimate of the depth d* of the target plane
 float64[] theta_hat           # [1/m] estimates theta_j = 1/z_j* per point (eq. 30)
 float64[6] twist              # commanded camera twist (v [m/s], omega [rad/s]) in the camera frame
 float64[6] twist_dot          # commanded camera acceleration (eq. 28) [m/s^2, rad/s^2]
-float64 lyapunov              # value of the Lyapunov function (eq. 34)
+float64 lyapunov              # V of eq. (34); NaN from a controller (V needs the true theta_j
+                              # and d*, which only the ground truth has)

@@ -28,8 +28,10 @@ Parameters of the container node:
                             parameter (``visforce param set /sim ...``).
 Parameter files given to the container (``--params-file``) reach every component, which
 takes its own section (``sim:``, ``controller:``) as it would in a process of its own. Remaps
-given to the container apply to every component, except ``__node`` and ``__ns``, which name
-the container. At most one component may run its own loop (the sim); it drives the executor.
+given to the container apply to every component, except ``__node``, which names the container;
+its namespace (``-r __ns:=/eih``, a launch file's ``namespace:``) is every component's too, as a
+composable node takes its container's namespace by default in ``launch_ros``. At most one
+component may run its own loop (the sim); it drives the executor.
 The process ends on SIGINT/SIGTERM, or when a component asks it to (a recorder's
 ``max_duration_s``), with the stop sequence of :func:`visforce_tools.node_main.run_nodes`.
 """
@@ -130,7 +132,8 @@ def split_overrides(
 
 def shared_ros_args(argv: Sequence[str]) -> list[str]:
     """The container's ``--params-file`` and remap arguments that every component shares
-    (``__node``/``__ns`` remaps and ``-p`` values stay the container's own)."""
+    (``__node`` remaps, node-targeted remaps and ``-p`` values stay the container's own; a
+    plain ``__ns:=`` is shared: the components live in the container's namespace)."""
     out: list[str] = []
     in_ros = False
     i = 0
@@ -143,7 +146,12 @@ def shared_ros_args(argv: Sequence[str]) -> list[str]:
         elif in_ros and tok in ("--params-file", "-r", "--remap") and i + 1 < len(argv):
             value = argv[i + 1]
             target = value.split(":=", 1)[0].rsplit(":", 1)[-1]
-            if tok == "--params-file" or target not in ("__node", "__ns", "__name"):
+            lhs = value.split(":=", 1)[0]
+            if (
+                tok == "--params-file"
+                or lhs == "__ns"
+                or target not in ("__node", "__ns", "__name")
+            ):
                 out += ["--params-file" if tok == "--params-file" else "-r", value]
             i += 1
         elif in_ros and tok in ("-p", "--param", "-e", "--enclave", "--log-level"):
