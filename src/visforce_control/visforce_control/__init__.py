@@ -5,4 +5,6 @@
 COMPONENTS = {
     "DesignerNode": ("visforce_control.designer_node", "designer"),
     "ControllerNode": ("visforce_control.controller_node", "controller"),
+    "ServoNode": ("visforce_control.servo_node", "servo"),
+    "ArmNode": ("visforce_control.arm_node", "arm"),
 }

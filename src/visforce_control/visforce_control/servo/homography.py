@@ -20,7 +20,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-__all__ = ["HomographyError", "HomographyEstimate", "estimate_homography"]
+__all__ = ["HomographyError", "HomographyEstimate", "estimate_homography", "point_alpha"]
 
 
 class HomographyError(ValueError):
@@ -220,3 +220,24 @@ def estimate_homography(
         ambiguous=len(valid) > 1 and ref is None,
         residual_px=residual,
     )
+
+
+def point_alpha(h: HomographyEstimate, p_star: np.ndarray, A: np.ndarray) -> np.ndarray:
+    """alpha_j = z_j*/z_j (eq. 9) of goal points ``p_star`` (k, 2) [px] of the same plane,
+    from an estimate fitted to other points: 1 / (third row of H m_j*), H scaled as in
+    :func:`estimate_homography`.
+
+    Raises:
+        HomographyError: malformed or non-finite points, or a point behind the current camera.
+    """
+    p_star = np.asarray(p_star, dtype=float)  # any points of the plane: H is given
+    if p_star.ndim != 2 or p_star.shape[1] != 2 or len(p_star) == 0:
+        raise HomographyError(f"p_star must be a (k, 2) array of pixel points, got {p_star.shape}")
+    if not np.isfinite(p_star).all():
+        raise HomographyError("p_star contains non-finite coordinates")
+    m_star = (np.linalg.inv(np.asarray(A, float)) @ np.vstack([p_star.T, np.ones(len(p_star))])).T
+    w = m_star @ h.H[2]
+    if not np.all(w > 0):
+        bad = [int(j) for j in np.flatnonzero(~(w > 0))]
+        raise HomographyError(f"point(s) {bad} are behind the camera")
+    return 1.0 / w

@@ -41,7 +41,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .geometry import l_omega, rotvec_from_matrix
-from .homography import HomographyEstimate, estimate_homography
+from .homography import HomographyEstimate, estimate_homography, point_alpha
 from .interaction import estimated_interaction_matrix, point_interaction_matrix
 
 __all__ = [
@@ -191,8 +191,16 @@ class ServoLaw:
             [Ai[0, 0] * px[:, 0] + Ai[0, 1] * px[:, 1] + Ai[0, 2], Ai[1, 1] * px[:, 1] + Ai[1, 2]]
         )
 
-    def signals(self, pixels: np.ndarray, depths: np.ndarray | None = None) -> Signals:
-        """Normalise the measured pixels and, if the law needs it, decompose the homography."""
+    def signals(
+        self,
+        pixels: np.ndarray,
+        depths: np.ndarray | None = None,
+        homography_from: tuple[np.ndarray, np.ndarray] | None = None,
+    ) -> Signals:
+        """Normalise the measured pixels and, if the law needs it, decompose the homography:
+        from the law's own points, or from ``homography_from`` = (goal pixels, pixels) of a
+        larger set of points of the same plane (then alpha_j = z_j*/z_j of the law's points
+        follow from that homography, eq. 9)."""
         px = np.asarray(pixels, dtype=float)
         if px.shape != self.p_star.shape:
             raise ValueError(f"pixels must have shape {self.p_star.shape}, got {px.shape}")
@@ -202,11 +210,13 @@ class ServoLaw:
         if depths is not None:
             sig.depths = np.asarray(depths, dtype=float).reshape(self.k_points)
         if self.needs_homography:
+            src, dst = (self.p_star, px) if homography_from is None else homography_from
             h = estimate_homography(
-                self.p_star, px, self.A, n_star=self.n_star_hint, previous=self.homography
+                src, dst, self.A, n_star=self.n_star_hint, previous=self.homography
             )
             self.homography = h
-            sig.alpha, sig.x_d, sig.R = h.alpha, h.x_d, h.R
+            alpha = h.alpha if homography_from is None else point_alpha(h, self.p_star, self.A)
+            sig.alpha, sig.x_d, sig.R = alpha, h.x_d, h.R
             sig.r = rotvec_from_matrix(h.R)
         return sig
 
@@ -232,6 +242,7 @@ class ServoLaw:
         *,
         depths: np.ndarray | None = None,
         rates: Signals | None = None,
+        homography_from: tuple[np.ndarray, np.ndarray] | None = None,
     ) -> np.ndarray:
         """One control step: the camera acceleration of eq. (28) (J = I), then adapt.
 
@@ -243,11 +254,13 @@ class ServoLaw:
             depths: true point depths, for the perfect-depth baselines.
             rates: time derivatives of the signals (see ``Signals``); if given, zeta_d_dot is
                 the exact chain-rule derivative instead of a backward difference.
+            homography_from: (goal pixels, pixels) of more points of the target plane to fit
+                the homography to (see :meth:`signals`).
         """
         if not (dt > 0.0 and math.isfinite(dt)):
             raise ValueError(f"dt must be a positive number of seconds, got {dt!r}")
         zeta = np.asarray(twist, dtype=float).reshape(6)
-        sig = self.signals(pixels, depths)
+        sig = self.signals(pixels, depths, homography_from)
         est = self._estimates()
         step = self._desired(sig, est)
         est_rates = self._estimate_rates(step, sig, zeta)

@@ -33,6 +33,8 @@ from .laws import IBVS, PBVS, SIPVS, VS25D, Gains, ServoLaw
 
 METHODS = ("ibvs", "pbvs", "vs25d", "sipvs")
 IBVS_DEPTHS = ("true", "desired", "adaptive")
+#: the laws whose image term sums over the points (L^T e_i): ``use_ids`` selects their points
+SUMMING = ("ibvs", "sipvs")
 N_STAR = (0.0, 0.0, 1.0)  # the goal camera faces the target plane squarely
 
 
@@ -49,6 +51,12 @@ class ServoConfig:
         d_star: [m] the known depth of the target plane at the goal (perfect-depth baselines).
         theta0, d_star0: SIPVS's (and adaptive IBVS's) initial 1/z_j* [1/m] and d_hat* [m].
         min_points: fewer usable goal points than this -> inactive (zero twist).
+        use_ids: IBVS and SIPVS use only these of the goal's points (empty: all of them):
+            their image term sums over the points (L^T e_i), so the number of points scales
+            it against the pose term and sets the gains. PBVS and 2.5D VS (the homography and
+            one reference point) use every tracked goal point.
+        homography_all_points: the homography (PBVS, 2.5D VS, SIPVS) is fitted to every
+            tracked goal point, not only to ``use_ids``: a better-conditioned pose.
         max_speed_m_s, max_rate_rad_s: bounds on the commanded twist's norms.
         max_gap_s: a gap between frames longer than this restarts the law's memory.
     """
@@ -64,6 +72,8 @@ class ServoConfig:
     theta0: float = 2.0
     d_star0: float = 0.3
     min_points: int = 4
+    use_ids: tuple[int, ...] = ()
+    homography_all_points: bool = True
     max_speed_m_s: float = 0.5
     max_rate_rad_s: float = 1.5
     max_gap_s: float = 0.25
@@ -99,6 +109,15 @@ class ServoConfig:
                     raise ValueError(f"{f.name}: {v!r} is outside [{lo}, {hi}]")
                 if not math.isfinite(v):
                     raise ValueError(f"{f.name}: {v!r} is not finite")
+        if not isinstance(self.use_ids, tuple) or not all(
+            isinstance(i, int) and not isinstance(i, bool) and i >= 0 for i in self.use_ids
+        ):
+            raise ValueError(f"use_ids: {self.use_ids!r} is not a tuple of point ids >= 0")
+        if self.use_ids and len(set(self.use_ids)) < self.min_points:
+            raise ValueError(
+                f"use_ids: {len(set(self.use_ids))} points, fewer than min_points = "
+                f"{self.min_points}"
+            )
         if self.method == "sipvs" and not self.k_v * self.k < 1.0:
             raise ValueError(f"k_v: {self.k_v} violates eq. (33), k_v < 1/k = {1 / self.k:.4g}")
 
@@ -242,10 +261,12 @@ class ServoSession:
         if not (math.isfinite(t) and np.all(np.isfinite(zeta))):
             return self._inactive("non-finite time or measured twist", [])
         seen = {i: p for i, p, g in zip(ids, px, ok, strict=True) if g and np.all(np.isfinite(p))}
-        use = tuple(sorted(i for i in self.goal if i in seen))
+        select = self.cfg.use_ids and self.cfg.method in SUMMING
+        wanted = [i for i in self.goal if not select or i in self.cfg.use_ids]
+        use = tuple(sorted(i for i in wanted if i in seen))
         if len(use) < self.cfg.min_points:
             return self._inactive(
-                f"{len(use)} of the goal's {len(self.goal)} points tracked, at least "
+                f"{len(use)} of the goal's {len(wanted)} points tracked, at least "
                 f"{self.cfg.min_points} needed: holding the arm",
                 list(use),
             )
@@ -273,8 +294,16 @@ class ServoSession:
             self._law.reset()
             dt = min(max(dt, 1e-3), c.max_gap_s)
         p = np.array([seen[i] for i in use])
+        h_from = None
+        if c.homography_all_points and self._law.needs_homography:
+            every = sorted(i for i in self.goal if i in seen)
+            if len(every) > len(use):
+                h_from = (
+                    np.array([self.goal[i] for i in every]),
+                    np.array([seen[i] for i in every]),
+                )
         try:
-            accel = self._law.compute(p, zeta, dt, depths=z)
+            accel = self._law.compute(p, zeta, dt, depths=z, homography_from=h_from)
         except (HomographyError, np.linalg.LinAlgError, ValueError) as exc:
             return self._inactive(f"law: {exc}", list(use))
         if not np.all(np.isfinite(accel)):

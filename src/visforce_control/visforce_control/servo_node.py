@@ -1,0 +1,379 @@
+"""ROS shell around :class:`visforce_control.servo.session.ServoSession`: the servo node.
+
+Gans et al., "SIPVS", and its baselines on an eye-in-hand camera: one law step per tracked
+camera frame, the commanded camera twist out.
+
+Subscribes (relative names: the eye-in-hand graph runs under the namespace ``/eih``):
+  features             visforce_msgs/ImageFeatures   tracked points (ids, pixels, per-point
+                                                     status), stamp = capture
+  camera/camera_info   sensor_msgs/CameraInfo        the calibration K (the law's A)
+  camera_twist         geometry_msgs/TwistStamped    the camera's measured twist (the arm
+                                                     node's, from the encoders), 1 kHz
+  sim/ground_truth     visforce_msgs/EyeInHandGroundTruth  read only by IBVS with
+                                                     ``ibvs_depth: true`` (the true depths
+                                                     the paper gives that baseline)
+Publishes:
+  twist_cmd            geometry_msgs/TwistStamped    the commanded camera twist (v, omega) in
+                                                     the camera frame, stamp = the frame's
+                                                     capture; zero when inactive
+  servo/state          visforce_msgs/VisualServoState  every internal signal of the step
+Services:
+  servo/teach_goal     std_srvs/Trigger              the last tracked points become the goal
+  servo/reset          std_srvs/Trigger              forget the run (estimates, twist)
+
+The law (``method``: ibvs | pbvs | vs25d | sipvs) and every gain are parameters, switchable
+at run time (``visforce param set /eih/servo method pbvs``); each law has its own gains
+(``sipvs.k``, ``pbvs.k``, ...), so a switch takes the new law's set. The goal comes from
+``goal_file`` (YAML ``{ids: [...], u: [...], v: [...]}``, written by a teach) or from
+``servo/teach_goal``. With fewer than ``min_points`` of the goal's points tracked the node
+commands a zero twist (the arm holds) and says why in ``servo/state``; it resumes when they
+return.
+"""
+
+from __future__ import annotations
+
+import bisect
+import math
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import yaml
+from geometry_msgs.msg import Twist, TwistStamped, Vector3
+from rclpy.node import Node
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import CameraInfo
+from std_msgs.msg import Header
+from std_srvs.srv import Trigger
+
+from visforce_control.servo.session import IBVS_DEPTHS, METHODS, ServoConfig, ServoSession
+from visforce_msgs.msg import EyeInHandGroundTruth, ImageFeatures, VisualServoState
+from visforce_tools.node_main import run_node
+from visforce_tools.params import P, declare
+
+NS = 1_000_000_000
+TWIST_HISTORY = 2000  # [states] of measured twists kept (2 s at 1 kHz)
+RESTART_NS = NS  # a measured twist stamped 1 s or more before the last one: the sim restarted
+
+_D = ServoConfig()
+#: each law keeps its own gains (``<method>.k`` ...), so a switch of ``method`` at run time
+#: takes that law's tuned set; the adaptation gains belong to the laws that adapt
+GAIN_KEYS = {
+    "ibvs": ("k", "k_xi", "k_v", "gamma_theta"),
+    "pbvs": ("k", "k_xi", "k_v"),
+    "vs25d": ("k", "k_xi", "k_v"),
+    "sipvs": ("k", "k_xi", "k_v", "gamma_theta", "gamma_d"),
+}
+_GAIN_DOC = {
+    "k": ("the law's gain (k of eq. 24, lambda of the baselines) [1/s]", 1e-3, 100.0),
+    "k_xi": ("backstepping gain k_xi of eq. (28) [1/s]", 1e-3, 1000.0),
+    "k_v": ("backstepping gain k_v of eq. (28); SIPVS: k_v < 1/k, eq. (33)", 0.0, 100.0),
+    "gamma_theta": ("adaptation gain Gamma of eq. (30) (IBVS: ibvs_depth adaptive)", 0.0, 1e3),
+    "gamma_d": ("adaptation gain gamma of eq. (31)", 0.0, 1000.0),
+}
+PARAMS = [
+    P("method", _D.method, "the law: ibvs, pbvs, vs25d or sipvs", choices=METHODS),
+    P(
+        "ibvs_depth",
+        _D.ibvs_depth,
+        "IBVS depths: true (the simulator's), desired (z* = d_star) or adaptive (eq. 30)",
+        choices=IBVS_DEPTHS,
+    ),
+    *(
+        P(f"{m}.{g}", getattr(_D, g), f"{m}: {_GAIN_DOC[g][0]}", *_GAIN_DOC[g][1:])
+        for m, gains in GAIN_KEYS.items()
+        for g in gains
+    ),
+    P("d_star", _D.d_star, "known goal depth d* for PBVS, 2.5D VS, IBVS desired [m]", 1e-3, 100.0),
+    P("theta0", _D.theta0, "initial estimates theta_j = 1/z_j* [1/m]", 1e-3, 1000.0),
+    P("d_star0", _D.d_star0, "initial estimate of d* (SIPVS) [m]", 1e-3, 100.0),
+    P("min_points", _D.min_points, "fewer tracked goal points: hold the arm", 4, 1000),
+    P(
+        "use_ids",
+        [-1],
+        "IBVS and SIPVS use only these goal points ([-1]: all); the image term sums over "
+        "them, so their number sets the gains",
+        -1,
+        100000,
+    ),
+    P(
+        "homography_all_points",
+        _D.homography_all_points,
+        "fit the homography to every tracked goal point, not only use_ids",
+    ),
+    P("max_speed_m_s", _D.max_speed_m_s, "bound on the commanded |v| [m/s]", 1e-3, 10.0),
+    P("max_rate_rad_s", _D.max_rate_rad_s, "bound on the commanded |omega| [rad/s]", 1e-3, 20.0),
+    P("max_gap_s", _D.max_gap_s, "a frame gap longer than this restarts the law [s]", 1e-3, 10.0),
+    P("goal_file", "", "goal features YAML (ids, u, v); empty: teach with servo/teach_goal"),
+    P("save_goal_file", "", "servo/teach_goal also writes the taught goal here (YAML)"),
+    P(
+        "teach_first_frame",
+        False,
+        "teach the goal from the first frame with at least min_points tracked points (as "
+        "servo/teach_goal would), e.g. with the arm started at the goal pose",
+    ),
+    P("frame_id", "camera_optical", "header.frame_id of the twist (the camera frame)"),
+]
+COMMON_KEYS = [f for f in ServoConfig.__dataclass_fields__ if f != "RANGES" and f not in _GAIN_DOC]
+
+
+def _ns(stamp: Any) -> int:
+    return stamp.sec * NS + stamp.nanosec
+
+
+class ServoNode(Node):
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__("servo", **kwargs)
+        self.p = declare(self, PARAMS, self._on_change)
+        self.session: ServoSession | None = None
+        self._A: np.ndarray | None = None
+        self._last_features: ImageFeatures | None = None
+        self._twist_ns: list[int] = []
+        self._twists: dict[int, np.ndarray] = {}
+        self._depths: dict[int, dict[int, float]] = {}
+        self._goal_pending = self._read_goal_file(self.p["goal_file"])
+        reliable = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
+        self.pub_twist = self.create_publisher(TwistStamped, "twist_cmd", reliable)
+        self.pub_state = self.create_publisher(VisualServoState, "servo/state", reliable)
+        self.create_subscription(ImageFeatures, "features", self._on_features, reliable)
+        self.create_subscription(CameraInfo, "camera/camera_info", self._on_info, reliable)
+        self.create_subscription(
+            TwistStamped, "camera_twist", self._on_twist, QoSProfile(depth=1000)
+        )
+        self.create_subscription(
+            EyeInHandGroundTruth, "sim/ground_truth", self._on_truth, QoSProfile(depth=1000)
+        )
+        self.create_service(Trigger, "servo/teach_goal", self._on_teach)
+        self.create_service(Trigger, "servo/reset", self._on_reset)
+        self.get_logger().info(
+            f"servo ready: {self.p['method']}, goal "
+            f"{'from ' + self.p['goal_file'] if self._goal_pending else 'not taught yet'}"
+        )
+
+    # ---- configuration ---------------------------------------------------------------
+    def _config(self, values: dict | None = None) -> ServoConfig:
+        """The session's config: the common keys and the selected law's own gains."""
+        v = {**self.p, **(values or {})}
+        m = v["method"]
+        gains = {g: v[f"{m}.{g}"] for g in GAIN_KEYS[m]}
+        common = {k: v[k] for k in COMMON_KEYS if k != "use_ids"}
+        use = tuple(int(i) for i in v["use_ids"] if int(i) >= 0)
+        return ServoConfig(**common, use_ids=use, **gains)
+
+    def _on_change(self, changed: dict[str, Any]) -> str | None:
+        if "goal_file" in changed:
+            try:
+                goal = self._read_goal_file(changed["goal_file"])
+            except ValueError as exc:
+                return str(exc)
+            if goal and self.session is not None:
+                try:
+                    self.session.set_goal(*goal)
+                except ValueError as exc:
+                    return f"goal_file: {exc}"
+            self._goal_pending = goal
+        law = {k: v for k, v in changed.items() if k in COMMON_KEYS or "." in k}
+        if law:
+            try:
+                cfg = self._config(law)
+                cfg.validate()
+                for m in {k.split(".")[0] for k in law if "." in k} - {cfg.method}:
+                    self._config({**law, "method": m}).validate()  # a law not active now
+            except (ValueError, TypeError) as exc:
+                return str(exc)
+            if self.session is not None:
+                self.session.set_config(cfg)
+                self.get_logger().info(f"law {cfg.method}, gains updated")
+        return None
+
+    def _read_goal_file(self, path: str) -> tuple[list[int], np.ndarray] | None:
+        if not path:
+            return None
+        try:
+            doc = yaml.safe_load(Path(path).read_text())
+            ids = [int(i) for i in doc["ids"]]
+            px = np.column_stack([np.asarray(doc["u"], float), np.asarray(doc["v"], float)])
+        except (OSError, KeyError, TypeError, ValueError, yaml.YAMLError) as exc:
+            raise ValueError(f"goal_file: cannot read {path!r}: {exc}") from None
+        if len(ids) != px.shape[0] or not np.all(np.isfinite(px)):
+            raise ValueError(f"goal_file: {path!r} needs as many finite u, v as ids")
+        if len(set(ids)) != len(ids) or len(ids) < self.p["min_points"]:
+            raise ValueError(
+                f"goal_file: {path!r} needs at least min_points = {self.p['min_points']} "
+                f"distinct ids, has {len(set(ids))} of {len(ids)}"
+            )
+        return ids, px
+
+    # ---- inputs ------------------------------------------------------------------------
+    def _on_info(self, msg: CameraInfo) -> None:
+        K = np.asarray(msg.k, float).reshape(3, 3)
+        if not np.all(np.isfinite(K)) or abs(np.linalg.det(K)) < 1e-9:
+            self.get_logger().warn(
+                "camera/camera_info: k is not an invertible finite calibration; ignored",
+                throttle_duration_sec=1.0,
+            )
+            return
+        if self._A is None or not np.allclose(K, self._A):
+            self._A = K
+            goal = self.session.goal if self.session is not None else None
+            self.session = ServoSession(self._config(), K)
+            try:
+                if goal:
+                    self.session.set_goal(list(goal), np.array(list(goal.values())))
+                elif self._goal_pending:
+                    self.session.set_goal(*self._goal_pending)
+            except ValueError as exc:  # never here after _read_goal_file; never a crash
+                self.get_logger().error(f"goal: {exc}; teach one with servo/teach_goal")
+
+    def _on_twist(self, msg: TwistStamped) -> None:
+        t = msg.twist
+        z = np.array([t.linear.x, t.linear.y, t.linear.z, t.angular.x, t.angular.y, t.angular.z])
+        if not np.all(np.isfinite(z)):
+            self.get_logger().warn("camera_twist: non-finite; ignored", throttle_duration_sec=1.0)
+            return
+        k = _ns(msg.header.stamp)
+        if self._twist_ns and k <= self._twist_ns[-1]:
+            if self._twist_ns[-1] - k < RESTART_NS:
+                return  # out of order or repeated
+            self._forget_inputs()  # time went back by more: the sim restarted
+            self.get_logger().info("camera_twist: time went back; the measured history restarts")
+        self._twist_ns.append(k)
+        self._twists[k] = z
+        if len(self._twist_ns) > TWIST_HISTORY:
+            del self._twists[self._twist_ns.pop(0)]
+
+    def _on_truth(self, msg: EyeInHandGroundTruth) -> None:
+        if self.p["method"] != "ibvs" or self.p["ibvs_depth"] != "true":
+            return
+        self._depths[_ns(msg.header.stamp)] = dict(
+            zip(msg.feature_ids, msg.feature_depth, strict=False)
+        )
+        if len(self._depths) > TWIST_HISTORY:
+            del self._depths[min(self._depths)]
+
+    def _twist_at(self, k: int) -> np.ndarray:
+        """The measured twist at stamp k: the latest at or before it (zero if none)."""
+        i = bisect.bisect_right(self._twist_ns, k) - 1
+        return self._twists[self._twist_ns[i]] if i >= 0 else np.zeros(6)
+
+    def _on_features(self, msg: ImageFeatures) -> None:
+        self._last_features = msg
+        k = _ns(msg.header.stamp)
+        if self.p["teach_first_frame"] and self.session is not None and not self.session.goal:
+            ok, why = self._teach()
+            if not ok:
+                self.get_logger().warn(f"teach_first_frame: {why}", throttle_duration_sec=2.0)
+        if self.session is None:
+            out_reason = "no camera_info yet (the calibration is unknown)"
+            self._publish(msg.header.stamp, None, out_reason)
+            return
+        n = len(msg.ids)
+        if len(msg.u) != n or len(msg.v) != n:
+            self.get_logger().warn(
+                f"features: {n} ids but {len(msg.u)} u and {len(msg.v)} v; ignored",
+                throttle_duration_sec=1.0,
+            )
+            self._publish(msg.header.stamp, None, "malformed features")
+            return
+        ok = (
+            np.asarray(msg.point_status, int) == ImageFeatures.TRACKING
+            if len(msg.point_status) == n
+            else np.full(n, msg.status == ImageFeatures.TRACKING)
+        )
+        if msg.status == ImageFeatures.ERROR:
+            ok[:] = False
+        px = np.column_stack([np.asarray(msg.u, float), np.asarray(msg.v, float)]).reshape(-1, 2)
+        out = self.session.step(
+            k / NS,
+            list(msg.ids),
+            px,
+            ok,
+            self._twist_at(k),
+            depths=self._depths.get(k),
+        )
+        if not out.active:
+            self.get_logger().warn(f"holding: {out.reason}", throttle_duration_sec=2.0)
+        self._publish(msg.header.stamp, out, out.reason)
+
+    def _publish(self, stamp, out, reason: str) -> None:
+        header = Header(stamp=stamp, frame_id=self.p["frame_id"])
+        tw = out.twist if out is not None and out.active else np.zeros(6)
+        self.pub_twist.publish(
+            TwistStamped(
+                header=header,
+                twist=Twist(
+                    linear=Vector3(x=float(tw[0]), y=float(tw[1]), z=float(tw[2])),
+                    angular=Vector3(x=float(tw[3]), y=float(tw[4]), z=float(tw[5])),
+                ),
+            )
+        )
+        st = VisualServoState(header=header, method=self.p["method"])
+        st.active = bool(out is not None and out.active)
+        st.reason = reason
+        if out is not None:
+            st.point_ids = [int(i) for i in out.point_ids]
+            st.e_i = [float(x) for x in out.e_i]
+            st.e_p = [float(x) if math.isfinite(x) else 0.0 for x in out.e_p]
+            st.d_star_hat = float(out.d_star_hat) if math.isfinite(out.d_star_hat) else 0.0
+            st.theta_hat = [float(x) for x in out.theta_hat]
+            st.twist = [float(x) for x in tw]
+            st.twist_dot = [float(x) for x in out.twist_dot]
+        st.lyapunov = float("nan")
+        self.pub_state.publish(st)
+
+    # ---- services ----------------------------------------------------------------------
+    def _on_teach(self, _req: Trigger.Request, resp: Trigger.Response) -> Trigger.Response:
+        resp.success, resp.message = self._teach()
+        return resp
+
+    def _teach(self) -> tuple[bool, str]:
+        """The last tracked points become the goal (and go to ``save_goal_file``)."""
+        f = self._last_features
+        if self.session is None or f is None:
+            return False, "no camera_info or no features yet"
+        if not len(f.u) == len(f.v) == len(f.ids):
+            return False, "the last features are malformed (ids, u, v differ in length)"
+        ok = [
+            i
+            for i in range(len(f.ids))
+            if (len(f.point_status) != len(f.ids) or f.point_status[i] == ImageFeatures.TRACKING)
+            and math.isfinite(f.u[i])
+            and math.isfinite(f.v[i])
+        ]
+        try:
+            self.session.set_goal([f.ids[i] for i in ok], np.array([[f.u[i], f.v[i]] for i in ok]))
+        except ValueError as exc:
+            return False, str(exc)
+        msg = f"goal taught: {len(ok)} points"
+        path = self.p["save_goal_file"]
+        if path:
+            goal = self.session.goal
+            doc = {
+                "ids": [int(i) for i in goal],
+                "u": [float(p[0]) for p in goal.values()],
+                "v": [float(p[1]) for p in goal.values()],
+            }
+            try:
+                Path(path).parent.mkdir(parents=True, exist_ok=True)
+                Path(path).write_text(yaml.safe_dump(doc, default_flow_style=None))
+            except OSError as exc:
+                return False, f"{msg}, but save_goal_file: {exc}"
+            msg += f", written to {path}"
+        self.get_logger().info(msg)
+        return True, msg
+
+    def _forget_inputs(self) -> None:
+        self._twist_ns.clear()
+        self._twists.clear()
+        self._depths.clear()
+
+    def _on_reset(self, _req: Trigger.Request, resp: Trigger.Response) -> Trigger.Response:
+        self._forget_inputs()
+        if self.session is not None:
+            self.session.reset()
+        resp.success, resp.message = True, "servo reset (estimates and twist)"
+        return resp
+
+
+def main(args: list[str] | None = None) -> int:
+    return run_node(ServoNode, args)
