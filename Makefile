@@ -1,5 +1,6 @@
 # visforce: two commands on a fresh machine.
 #   make demo   bootstrap if needed, then run the paper-1 task in lockstep and write runs/<stamp>/
+#   make demo-sipvs  the paper-2 (SIPVS) graph: four laws on both tasks -> runs/<stamp>-sipvs/
 #   make test   bootstrap if needed, then run the unit, node and integration tests
 SHELL := /bin/bash
 .DEFAULT_GOAL := help
@@ -10,7 +11,7 @@ JOBS ?= 2
 .PHONY: help bootstrap build test test-unit lint format clean distclean
 
 help:
-	@echo "make demo [CLOCK=realtime] | make test | make compare | make reproduce-sipvs | make bench | make lint"
+	@echo "make demo [CLOCK=realtime] | make demo-sipvs | make test | make compare | make reproduce-sipvs | make bench | make lint"
 
 bootstrap:
 	@scripts/bootstrap.sh
@@ -54,4 +55,9 @@ reproduce-sipvs: bootstrap
 bench: bootstrap
 	@$(ENV) visforce run visforce_sim sim_bench && visforce run visforce_vision tracker_bench \
 	  && visforce run visforce_control controller_bench && visforce run visforce_control servo_bench \
+	  && visforce run visforce_vision point_tracker_bench && visforce run visforce_control eih_bench \
 	  && visforce run visforce_tools ipc_bench && visforce run visforce_sim contact_check
+
+.PHONY: demo-sipvs
+demo-sipvs: bootstrap
+	@$(ENV) python -m visforce_control.sipvs_demo --out runs

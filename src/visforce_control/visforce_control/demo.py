@@ -17,19 +17,12 @@ from __future__ import annotations
 import argparse
 import datetime as dt
 import json
-import os
 import re
-import signal
-import subprocess
 import sys
-import time
 from pathlib import Path
 
-RTF_LINE = re.compile(
-    r"after ([\d.]+) s of wall time \(real-time factor ([\d.]+)\)"
-    r"(?:; this process: ([\d.]+) ms of CPU per step)?"
-)
-PROGRESS = re.compile(r"\[sim\].*t = ([\d.]+) s")
+from visforce_control.launch_run import run_launch
+
 LATENESS = re.compile(
     r"answer lateness over (\d+) states: p50 ([\d.]+) ms, p99 ([\d.]+) ms, "
     r"misses > 2 ms: (\d+)"
@@ -69,12 +62,7 @@ def main(argv: list[str] | None = None) -> int:
     # deadlines better but, on 2 cores, its controller answers too late too often (README,
     # Results: 2 of 9 runs within the force target, against 8 of 8 composed)
     compose = args.compose if args.compose != "auto" else "true"
-    cmd = [
-        sys.executable,
-        "-m",
-        "visforce_tools.cli",
-        "launch",
-        str(share / "config/launch/paper_demo.launch.yaml"),
+    launch_args = [
         f"clock:={args.clock}",
         f"sim_time:={'true' if args.clock == 'lockstep' else 'false'}",
         f"bag:={bag}",
@@ -85,55 +73,21 @@ def main(argv: list[str] | None = None) -> int:
         f"intra:={args.intra}",
     ]
     print(f"[demo] {args.clock} run of the paper's task (Theorem {args.theorem}) -> {run}")
-    log = open(run / "launch.log", "w")  # noqa: SIM115 - closed below, after the stream ends
-    proc = subprocess.Popen(
-        cmd,
-        stdout=subprocess.PIPE,
-        stderr=subprocess.STDOUT,
-        text=True,
-        start_new_session=True,
-        bufsize=1,
+    res = run_launch(
+        share / "config/launch/paper_demo.launch.yaml",
+        launch_args,
+        run / "launch.log",
+        args.duration,
     )
-    wall0 = time.monotonic()
-    sim_wall = rtf = sim_cpu = None
-    lateness = None
-    done = False
-    try:
-        for line in proc.stdout:
-            log.write(line)
-            m = PROGRESS.search(line)
-            if m:
-                t = float(m.group(1))
-                el = time.monotonic() - wall0
-                print(
-                    f"\r[demo] sim t = {t:5.1f} / {args.duration:g} s, wall {el:5.1f} s",
-                    end="",
-                    flush=True,
-                )
-            m = RTF_LINE.search(line)
-            if m:
-                sim_wall, rtf = float(m.group(1)), float(m.group(2))
-                sim_cpu = float(m.group(3)) if m.group(3) else None
-                done = True
-                break
-            if "fatal" in line or "Traceback" in line:
-                print(f"\n[demo] {line.strip()}")
-        if done:
-            time.sleep(1.0)  # let the last messages reach the recorder
-    finally:
-        if proc.poll() is None:
-            os.killpg(proc.pid, signal.SIGINT)
-        for line in proc.stdout:
-            log.write(line)
-            m = LATENESS.search(line)
-            if m:
-                lateness = m
-        proc.wait(timeout=30)
-        log.close()
-    print()
-    if not done:
+    if not res.done:
         print(f"[demo] the graph stopped before the end of the task; see {run / 'launch.log'}")
         return 1
+    sim_wall, rtf, sim_cpu = res.sim_wall_s, res.real_time_factor, res.sim_cpu_ms_per_step
+    lateness = None
+    for line in res.tail:
+        m = LATENESS.search(line)
+        if m:
+            lateness = m
     from visforce_control.reports import constrained_task
 
     extra = {
