@@ -96,3 +96,15 @@ def test_short_lockstep_sipvs_run_matches_the_cores(ros, root, tmp_path) -> None
     m = min(len(s["d_star_hat"]), len(e["d_star_hat"]))  # the graph may tell one more frame
     assert m >= int(DURATION * 30) - 1
     np.testing.assert_allclose(s["d_star_hat"][:m], e["d_star_hat"][:m], atol=1e-12, rtol=0)
+
+    # the named report reads the same bag: figures and the metrics of the whole run
+    from visforce_tools.bagio import open_bag
+    from visforce_tools.report import run_report
+
+    out_dir = tmp_path / "report"
+    metrics = run_report("eih_servo", open_bag(bag), out_dir, task="short")
+    assert metrics["method"] == "sipvs" and metrics["run_time_s"] == DURATION
+    assert metrics["final_image_rms_px"] == img[-1] and metrics["points_lost"] == 0
+    assert sorted(p.name for p in out_dir.iterdir()) == [
+        "metrics.json", "short_depth.png", "short_errors.png", "short_image.png", "short_path.png"
+    ]  # fmt: skip

@@ -17,6 +17,14 @@ task, the four laws side by side:
 The true goal pixels are computed from the ground truth itself: each point's position in the
 current camera frame (its pixel and depth), moved into the goal frame with the camera's true
 pose there, projected with K.
+
+``eih_servo`` is the named report of one recorded run (any graph that records the /eih
+topics, e.g. the nodes run one at a time)::
+
+    visforce report BAG --report eih_servo -o OUT_DIR [--option task=experiment]
+
+It writes the four figures (one law) and ``metrics.json`` (the metrics of
+:mod:`visforce_control.servo_metrics`).
 """
 
 from __future__ import annotations
@@ -301,3 +309,28 @@ def _save(fig, path: Path) -> Path:
     fig.savefig(path, dpi=110)
     _plt().close(fig)
     return path
+
+
+def eih_servo(bag: str | Path, out_dir: str | Path, task: str = "run", **_: object) -> dict:
+    """Write the figures and metrics.json of one eye-in-hand run; return the metrics."""
+    import json
+
+    from visforce_control.servo_metrics import sipvs_metrics
+
+    s = load_eih_run(bag)
+    method = s["method"] if s["method"] in METHOD_LABELS else "sipvs"
+    metrics = {"method": method, **sipvs_metrics(s)}
+    out = Path(out_dir)
+    task_figures(str(task), {method: s}, out)
+    (out / "metrics.json").write_text(json.dumps(metrics, indent=2, default=float) + "\n")
+    return metrics
+
+
+try:  # a named report of `visforce report --report eih_servo`
+    from visforce_tools.report import register_report
+
+    register_report("eih_servo")(
+        lambda bag, out_dir, **opts: eih_servo(getattr(bag, "path", bag), out_dir, **opts)
+    )
+except Exception:  # pragma: no cover - the registry is optional here
+    pass

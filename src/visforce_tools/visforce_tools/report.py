@@ -37,7 +37,7 @@ from visforce_tools.bagio import BagData, BagError
 
 ReportFunction = Callable[..., dict]
 REPORTS: dict[str, ReportFunction] = {}
-REPORT_MODULES: list[str] = ["visforce_control.reports"]
+REPORT_MODULES: list[str] = ["visforce_control.reports", "visforce_control.sipvs_report"]
 """Modules imported by :func:`discover_reports` (missing ones are skipped)."""
 ENTRY_POINT_GROUP = "visforce.reports"
 
