@@ -25,6 +25,34 @@ _NEVER = Future()  # never completes: spin_until_future_complete then runs to it
 FLUSH_TIMEOUT_S = 1.5  # [s] within `visforce launch`'s 2 s between SIGINT and SIGTERM
 
 
+def _guard_sim_clock() -> None:
+    """rclpy's TimeSource (``use_sim_time``) raised ValueError on a /clock message with a
+    negative ``sec`` inside its subscription callback: the spin ended and the node died (the
+    recorder, a sim-time designer). Such a tick is no time: it is dropped, with a warning.
+    Patched once, at import, before any node subscribes its bound callback."""
+    from rclpy.logging import get_logger
+    from rclpy.time_source import TimeSource
+
+    original = TimeSource.clock_callback
+    if getattr(original, "_visforce_guarded", False):
+        return
+
+    def clock_callback(self, msg) -> None:
+        if msg.clock.sec < 0:
+            get_logger("time_source").warning(
+                f"/clock: tick {msg.clock.sec} s {msg.clock.nanosec} ns is no time; ignored",
+                throttle_duration_sec=1.0,
+            )
+            return
+        original(self, msg)
+
+    clock_callback._visforce_guarded = True
+    TimeSource.clock_callback = clock_callback
+
+
+_guard_sim_clock()
+
+
 def _request_stop(signum: int, _frame: object) -> None:
     if _STOP.is_set():  # a second signal: stop now
         raise KeyboardInterrupt

@@ -10,6 +10,7 @@ parameter and the value in the reason of a rejected set.
 from __future__ import annotations
 
 import math
+import re
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -24,9 +25,20 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 
 
+def _empty(value: Any) -> bool:
+    return isinstance(value, str | list | tuple) and len(value) == 0
+
+
 @dataclass(frozen=True)
 class P:
-    """One parameter: name, default, description, optional range/choices/length."""
+    """One parameter: name, default, description, optional range/choices/length.
+
+    :meth:`check` refuses, besides what ``lo``/``hi``, ``choices`` and ``length`` exclude,
+    every non-finite number, and an empty string or array for a parameter whose default is
+    not empty: ``''``/``[]`` is a value only where it is the default (or the default is a
+    bare type, no value), which the description then gives its meaning ("empty: none",
+    "default: all").
+    """
 
     name: str
     default: Any
@@ -63,6 +75,10 @@ class P:
             return f"{self.name}: expected {self.length} values, got {len(values)}"
         if self.choices is not None and value not in self.choices:
             return f"{self.name}: '{value}' is not one of {', '.join(self.choices)}"
+        if _empty(value) and not (
+            _empty(self.default) or isinstance(self.default, Parameter.Type)
+        ):
+            return f"{self.name}: must not be empty"
         for v in values:
             if isinstance(v, bool) or not isinstance(v, int | float):
                 continue
@@ -90,6 +106,29 @@ def _integers_as_floats(overrides: dict, name: str, default: Any) -> None:
         overrides[name] = Parameter(
             name, Parameter.Type.DOUBLE_ARRAY, [float(x) for x in given.value]
         )
+
+
+def _names(name: str, reason: str) -> bool:
+    """``name`` appears in ``reason`` as a whole (dotted) name."""
+    return re.search(rf"(?<![\w.]){re.escape(name)}(?!\.?\w)", reason) is not None
+
+
+def _name_refused_parameters(node: Node) -> None:
+    """rclpy refuses a value of the wrong type ("Wrong parameter type, expected ...") or a set
+    without a value ("Static parameter cannot be undeclared") before any on-set callback runs,
+    and without naming the parameter. Prefix those reasons with its name, as ours are."""
+    apply = getattr(node, "_apply_descriptor", None)
+    if apply is None or getattr(apply, "names_the_parameter", False):
+        return
+
+    def apply_naming(parameter: Parameter, *args: Any, **kwargs: Any) -> SetParametersResult:
+        result = apply(parameter, *args, **kwargs)
+        if not result.successful and not _names(parameter.name, result.reason or ""):
+            result.reason = f"{parameter.name}: {result.reason}"
+        return result
+
+    apply_naming.names_the_parameter = True  # type: ignore[attr-defined]
+    node._apply_descriptor = apply_naming  # type: ignore[method-assign]
 
 
 def declare(
@@ -143,4 +182,5 @@ def declare(
         return SetParametersResult(successful=True)
 
     node.add_on_set_parameters_callback(_on_set)
+    _name_refused_parameters(node)
     return values
