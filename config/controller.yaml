@@ -10,6 +10,8 @@ controller:
     theorem: 2               # 1: eqs. (27)-(28); 2: + LuGre compensation, eqs. (32)-(33)
     vision_delay_s: 0.030    # lockstep: a frame is used 30 ms after capture (20 ms camera + tracking)
     sync_timeout_s: 2.0
+    first_sample_timeout_s: 0.2  # an input not received since (re)start: its first sample may
+                                 # have gone out before the subscription matched
     sched_priority: 25       # realtime clock: SCHED_FIFO priority of the controller's threads (0 = normal policy), below the sim's 30
     K_d: [5.3, 0.77]         # Table I: diag(20, 1.65); a count of the 8192-count encoders kicks the joint by K_d/H x 0.77 mrad per step, so 20 made the tip jitter +-4 mm/s at rest and hit the wall at that speed
     alpha: 4.5               # Table I: 5.0
@@ -44,6 +46,16 @@ controller:
     force_from_approach: true  # force terms on at contact in approach phases too (tracking the contact floor)
     force_limit_N: 40.0      # above this for force_limit_samples steps: latched safe stop
     force_limit_samples: 20  # 20 ms: a touchdown impact (tens of N for a few ms) is no overload
+    reverse_force_limit_N: 5.0  # a wall that pulls (the tip on its far side): the same stop
+    wrench_range_N: 200.0    # the JR3's rated range: a reading beyond it is a fault, refused
+    # the desired-trajectory envelope: a sample outside it is refused and the last one inside
+    # held at rest (hold_reason in /controller/state); the paper task stays far inside
+    image_size: [640.0, 480.0]                   # [px]
+    workspace_px: [0.0, 0.0, 639.0, 479.0]       # [px] u_min, v_min, u_max, v_max
+    desired_speed_max_px_s: 300.0                # the paper task: < 100 px/s
+    desired_accel_max_px_s2: 5000.0              # the paper task: < 200 px/s^2
+    desired_jump_px: 5.0     # beyond speed_max dt between samples; a task starts at the tip
+    desired_force_rate_max_N_s: 200.0
     stop_damping: [4.0, 0.4]
     vision_timeout_s: 0.15   # vision older than this: HOLD on the encoders
     offset_rate_tau_s: 0.2   # camera-corrected image velocity: low-pass of the offset drift rate [s] (0: model velocity only)

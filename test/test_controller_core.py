@@ -45,7 +45,8 @@ def _run_to_free(c: VisualForceController, q=Q0, f=None) -> float:
     k, dt = 0, c.cfg.dt
     f = np.zeros(3) if f is None else f
     while (k + 1) * dt < c.cfg.init_time_s - 1e-12:
-        out = c.step(k * dt, q, f, _des(c.model.image(q)))
+        # no task before the first image (a sample before it is refused: no tip to start at)
+        out = c.step(k * dt, q, f, _des(c.model.image(q)) if k else None)
         c.vision(k * dt, c.model.image(q))
         assert out.phase == PHASE_INIT
         k += 1
@@ -225,7 +226,7 @@ def test_vision_stale_holds_and_force_limit_stops(regressor) -> None:
 
 
 def test_torque_saturation_and_config_validation(regressor) -> None:
-    c = _ctrl(regressor, K_d=(400.0, 400.0))
+    c = _ctrl(regressor, K_d=(400.0, 400.0), desired_jump_px=100.0)  # a 50 px step admitted
     t = _run_to_free(c)
     saturated = False
     for _ in range(100):  # a 50 px error: once S_sd has decayed the PD asks for too much
@@ -350,3 +351,151 @@ def test_velocity_over_a_missed_state_is_not_doubled(regressor) -> None:
         c.step(k * 1e-3, Q0 + rate * k * 1e-3, np.zeros(3), None)
     # the step after the gap: Euler over 2 ms (over 1 ms it would read 2 x rate)
     assert np.allclose(c._qd, rate, rtol=0.02), c._qd
+
+
+# ------------------------------------------------------------------ bad input, the envelope
+def _finite_state(c: VisualForceController) -> bool:
+    """Every estimate, filter and integrator of the core is finite."""
+    scalars = (c._dF, c._I_F, c._I_sgn_F, *c._I_s, *c._I_sgn_s, *c._S_s0, c._S_F0)
+    arrays = (c.theta_hat, c._qd, c._offset_rate, c._f_last, c._bias, c._lam_buf)
+    return all(map(math.isfinite, scalars)) and all(np.all(np.isfinite(a)) for a in arrays)
+
+
+@pytest.mark.parametrize("field", ["x_sd", "x_sd_dot", "x_sd_ddot", "lambda_d"])
+@pytest.mark.parametrize("bad", [math.nan, math.inf, -math.inf])
+def test_a_non_finite_desired_sample_is_held_over_and_poisons_nothing(
+    regressor, field: str, bad: float
+) -> None:
+    """A 9-step burst of non-finite desired samples (the fault that once disabled the
+    controller for good): each is refused with its reason, the last good sample is held at
+    rest, the torques stay finite, no estimate or integrator takes the value, and the next
+    good sample is followed at once."""
+    c = _ctrl(regressor)
+    t = _run_to_free(c)
+    x = c.model.image(Q0)
+    for _ in range(20):
+        t += 1e-3
+        ref = c.step(t, Q0, np.zeros(3), _des(x + 1.0))
+    for _ in range(9):
+        t += 1e-3
+        d = _des(x + 1.0)
+        if field == "lambda_d":
+            d.lambda_d = bad
+        else:
+            getattr(d, field)[0] = bad
+        out = c.step(t, Q0, np.zeros(3), d)
+        assert np.all(np.isfinite(out.tau)) and _finite_state(c)
+        assert out.hold_reason.startswith("desired: non-finite"), out.hold_reason
+        np.testing.assert_allclose(out.delta_x_s, ref.delta_x_s, atol=1e-9)  # held there
+    assert c.rejected_desired == 9
+    t += 1e-3
+    out = c.step(t, Q0, np.zeros(3), _des(x + 1.5))
+    assert out.hold_reason == "" and np.all(np.isfinite(out.tau))
+    np.testing.assert_allclose(out.delta_x_s, ref.delta_x_s - 0.5, atol=1e-6)  # followed
+
+
+@pytest.mark.parametrize(
+    "change, reason",
+    [
+        (dict(x=(5000.0, -5000.0)), "outside the 640x480 image"),
+        (dict(x=(-3.0, 100.0)), "outside the 640x480 image"),
+        (dict(v=(400.0, 0.0)), "|x_sd_dot|"),
+        (dict(a=(0.0, 9000.0)), "|x_sd_ddot|"),
+        (dict(lam=-1.0), "lambda_d"),
+        (dict(lam=80.0), "lambda_d"),
+        (dict(lam_dot=500.0), "|lambda_d_dot|"),
+        (dict(shift=(60.0, 0.0)), "jumped"),
+    ],
+)
+def test_a_desired_sample_outside_the_envelope_is_refused_with_its_reason(
+    regressor, change: dict, reason: str
+) -> None:
+    """Three absurd samples over 3 ms (the fault that once threw the arm out of view): each is
+    refused with a reason naming what is wrong, the arm is held at the last admitted sample
+    with bounded torques, and the good samples after them are followed."""
+    c = _ctrl(regressor)
+    t = _run_to_free(c)
+    x = c.model.image(Q0)
+    for _ in range(10):
+        t += 1e-3
+        ref = c.step(t, Q0, np.zeros(3), _des(x))
+    for _ in range(3):
+        t += 1e-3
+        d = _des(np.asarray(change.get("x", x + np.asarray(change.get("shift", (0.0, 0.0))))))
+        d.x_sd_dot[:] = change.get("v", (0.0, 0.0))
+        d.x_sd_ddot[:] = change.get("a", (0.0, 0.0))
+        d.lambda_d, d.lambda_d_dot = change.get("lam", 0.0), change.get("lam_dot", 0.0)
+        out = c.step(t, Q0, np.zeros(3), d)
+        assert reason in out.hold_reason, out.hold_reason
+        assert np.all(np.abs(out.tau) <= np.array(c.cfg.tau_limit) + 1e-12)
+        np.testing.assert_allclose(out.delta_x_s, ref.delta_x_s, atol=1e-9)
+    t += 1e-3
+    out = c.step(t, Q0, np.zeros(3), _des(x))
+    assert out.hold_reason == "" and c.rejected_desired == 3
+
+
+def test_outside_the_workspace_and_a_task_away_from_the_tip_are_refused(regressor) -> None:
+    c = _ctrl(regressor, workspace_px=(100.0, 50.0, 400.0, 300.0))
+    t = _run_to_free(c)
+    assert "outside the workspace" in c.check_desired(t, _des((401.0, 200.0)), Q0)
+    assert "outside the workspace" in c.check_desired(t, _des((200.0, 49.0)), Q0)
+    assert "workspace" not in c.check_desired(t, _des((400.0, 300.0)), Q0)
+    # an idle sample ends the task; the next must start where the tip is (within 5 px)
+    x = c.model.image(Q0)
+    c.step(t + 1e-3, Q0, np.zeros(3), _des(x))
+    idle = _des(x)
+    idle.active = False
+    c.step(t + 2e-3, Q0, np.zeros(3), idle)
+    out = c.step(t + 3e-3, Q0, np.zeros(3), _des(x + 20.0))
+    assert "starts 28.3 px from the tip" in out.hold_reason and out.phase == PHASE_INIT
+    out = c.step(t + 4e-3, Q0, np.zeros(3), _des(x + 2.0))
+    assert out.hold_reason == "" and out.phase == PHASE_FREE
+
+
+@pytest.mark.parametrize("newtons", [-72.0, 45.0, math.nan])
+def test_force_supervision_stops_on_a_wall_that_pulls_or_pushes_too_hard(
+    regressor, newtons: float
+) -> None:
+    """|lambda| over the limit, or a wall that pulls (the tip pressing on its far side reads
+    a negative normal force: once -72 N for 15 s at saturated torque without a stop), for
+    force_limit_samples steps: a latched STOP with damping, and the reason."""
+    c = _ctrl(regressor)
+    t, x, _ = _pressed(c, 3.0)
+    f = _wall_reading(newtons) if math.isfinite(newtons) else np.full(3, math.nan)
+    out = None
+    for _ in range(c.cfg.force_limit_samples):
+        t += 1e-3
+        out = c.step(t, Q0, f, _des(x, constrained=True, lam=3.0))
+    if math.isfinite(newtons):
+        assert out.phase == PHASE_STOP and "STOP" in out.hold_reason, out.hold_reason
+        out = c.step(t + 1e-3, Q0, _wall_reading(3.0), _des(x, constrained=True, lam=3.0))
+        assert out.phase == PHASE_STOP  # latched
+    else:  # a non-finite reading is replaced by the last finite one: no stop, no poison
+        assert out.phase != PHASE_STOP and np.all(np.isfinite(out.tau)) and _finite_state(c)
+
+
+def test_non_finite_encoders_raise_and_change_nothing(regressor) -> None:
+    c = _ctrl(regressor)
+    t = _run_to_free(c)
+    with pytest.raises(ValueError, match="finite"):
+        c.step(t + 1e-3, np.array([math.nan, 0.0]), np.zeros(3), _des(c.model.image(Q0)))
+    assert _finite_state(c)
+
+
+def test_a_sample_before_the_first_image_is_not_driven_to_later(regressor) -> None:
+    """A restarted controller (or sim) under a designer in mid-task: its samples arrive before
+    any image of the tip, far from it. Admitted blind, the first would be driven to once the
+    camera came in (1356 N into the wall in a sim-restart test); refused, the arm is held until
+    a sample starts where the tip is."""
+    c = _ctrl(regressor)
+    x = c.model.image(Q0)
+    far = _des(x + np.array([40.0, 0.0]), constrained=True, lam=3.0)
+    k, dt = 0, c.cfg.dt
+    while k * dt < c.cfg.init_time_s + 0.05:
+        out = c.step(k * dt, Q0, np.zeros(3), far)
+        c.vision(k * dt, x)
+        k += 1
+    assert out.phase == PHASE_INIT and "from the tip" in out.hold_reason, out.hold_reason
+    assert np.all(np.abs(out.tau) < 1e-6)  # held where it is
+    out = c.step(k * dt, Q0, np.zeros(3), _des(x + 1.0))
+    assert out.phase == PHASE_FREE and out.hold_reason == ""

@@ -607,3 +607,52 @@ def test_payload_is_a_point_mass_at_the_tip() -> None:
     assert loaded.model.body_mass.sum() == pytest.approx(bare.model.body_mass.sum() + m_p)
     with pytest.raises(ValueError, match="payload_kg"):
         StationConfig(payload_kg=-1.0).validate()
+
+
+def _depth_in_box(m, d, geom: int, p: np.ndarray) -> float:
+    """[m] how deep point p (world) is inside box geom: the distance to its nearest face
+    (negative outside)."""
+    local = d.geom_xmat[geom].reshape(3, 3).T @ (p - d.geom_xpos[geom])
+    return float(np.min(m.geom_size[geom] - np.abs(local)))
+
+
+@pytest.mark.unit
+@pytest.mark.timeout(120)
+@pytest.mark.parametrize("q0", [(0.9, 2.2), (-2.0866, 2.3787), (0.0, 1.0), (-1.0, 0.5)])
+def test_the_wall_cannot_be_tunnelled_at_any_reachable_speed(q0) -> None:
+    """Saturated torques of every sign from four starts, then a chattering push (the sign
+    flipped every 2 or 5 steps, as an unstable force loop does): the arm reaches its top
+    speeds (~20 rad/s, several m/s at the tip) and strikes the wall every way it can.
+    A sphere whose centre passes the collision box's centre plane is pushed out of the far
+    side, so the box must be much thicker than anything the tip can reach into it: the
+    deepest penetration plus one step of travel at the top tip speed, times 5, stays within
+    the box's half thickness less the tip radius (a 30 mm slab fails this), and the tip never
+    gets 10 mm deep (a steel wall)."""
+    import mujoco
+
+    deepest, fastest_tip, fastest_q = 0.0, 0.0, 0.0
+    for signs in ((-1, -1), (-1, 1), (1, -1), (1, 1)):
+        for period in (2, 5):
+            st = Station(StationConfig.from_dict({"initial_q": list(q0)}), seed=0)
+            m, d = st.model, st.data
+            wall = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "wall")
+            tip = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "tip")
+            r_tip = float(m.geom_size[tip, 0])
+            tau = np.array(signs, float) * np.array(st.cfg.tau_limit)
+            p_prev = d.geom_xpos[tip].copy()
+            for k in range(1500):
+                flip = k >= 1000 and (k // period) % 2 == 1
+                st.step(-tau if flip else tau)
+                p = d.geom_xpos[tip]
+                deepest = max(deepest, _depth_in_box(m, d, wall, p) + r_tip)
+                fastest_tip = max(fastest_tip, float(np.linalg.norm(p - p_prev)) / st.cfg.dt)
+                fastest_q = max(fastest_q, float(np.max(np.abs(d.qvel))))
+                p_prev = p.copy()
+    half_thickness = float(m.geom_size[wall, 0])
+    reach = deepest + fastest_tip * st.cfg.dt
+    assert fastest_q > 10.0, f"only {fastest_q:.1f} rad/s reached: not the arm's top speed"
+    assert deepest < 0.010, f"the tip got {deepest * 1e3:.1f} mm into the wall"
+    assert 5.0 * reach < half_thickness - r_tip, (
+        f"deepest {deepest * 1e3:.1f} mm + one step at {fastest_tip:.1f} m/s: too close to "
+        f"the centre plane of a {2e3 * half_thickness:.0f} mm box"
+    )

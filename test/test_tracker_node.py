@@ -90,3 +90,44 @@ def test_tracker_matches_ground_truth_on_a_moving_arm(ros, root) -> None:
         f"max {np.max(errs):.3f} px, sweep {sweep:.1f} px"
     )
     assert np.mean(errs) <= 0.3 and np.max(errs) <= 1.0, (np.mean(errs), np.max(errs))
+
+
+@pytest.mark.node
+@pytest.mark.timeout(60)
+def test_a_frame_whose_size_disagrees_with_camera_info_is_an_error(ros) -> None:
+    """A consistent 320x240 frame (its step and data agree with its size) after a 640x480
+    camera_info: ERROR with the sizes in the reason, counted, no marker position (it was
+    once tracked at (200, 150) px); the next frame of the calibrated size is tracked."""
+    from sensor_msgs.msg import Image
+
+    from visforce_vision.frames import synthetic_frames
+    from visforce_vision.tracker_node import TrackerNode
+
+    node = ros.add(TrackerNode(context=ros.context))
+    probe = ros.node("size_probe")
+    feats = Collector(probe, ImageFeatures, "/tracker/features", QoSProfile(depth=50))
+    pub_img = probe.create_publisher(Image, "/camera/image_raw", QoSProfile(depth=10))
+    pub_info = probe.create_publisher(CameraInfo, "/camera/camera_info", QoSProfile(depth=10))
+    assert wait_for(
+        lambda: pub_img.get_subscription_count() and pub_info.get_subscription_count(), 10.0
+    )
+
+    def image(frame: np.ndarray, sec: int) -> Image:
+        msg = Image(height=frame.shape[0], width=frame.shape[1], encoding="rgb8")
+        msg.step, msg.data = frame.shape[1] * 3, frame.tobytes()
+        msg.header.stamp.sec = sec
+        return msg
+
+    pub_info.publish(CameraInfo(width=640, height=480))
+    assert wait_for(lambda: node.camera_info is not None, 5.0)
+    ((small, _),) = synthetic_frames(1, width=320, height=240)
+    ((full, centre),) = synthetic_frames(1)
+    pub_img.publish(image(small, 1))
+    pub_img.publish(image(full, 2))
+    got = feats.wait(2, 10.0)
+    assert [m.header.stamp.sec for m in got] == [1, 2]
+    assert got[0].status == ImageFeatures.ERROR and not got[0].u
+    assert "320x240" in got[0].reason and "640x480" in got[0].reason, got[0].reason
+    assert node.rejected["camera/image_raw.width"] == 1
+    assert got[1].status == ImageFeatures.TRACKING
+    assert math.hypot(got[1].u[0] - centre[0], got[1].v[0] - centre[1]) < 0.5

@@ -149,6 +149,19 @@ class ControllerConfig:
     force_from_approach: bool = False  # force terms on at contact in approach phases too
     force_limit_N: float = 40.0  # stop above this normal force ...
     force_limit_samples: int = 20  # ... for this many steps (touchdown spikes are shorter)
+    reverse_force_limit_N: float = 5.0  # stop below minus this (the wall pulls: far side)
+    wrench_range_N: float = 200.0  # [N] the JR3's rated range: a reading beyond is a fault
+    # the desired-trajectory envelope (see Desired): outside it the controller holds the last
+    # sample inside, at rest, and says why
+    image_size: tuple[float, float] = (640.0, 480.0)  # [px] x_sd must lie in the image ...
+    # ... and in the workspace, a box in the image (u_min, v_min, u_max, v_max) [px]: the
+    # reach cannot be checked through the uncertain camera model (at 30 % error its map puts
+    # points of the task a metre from the base); default: the whole image
+    workspace_px: tuple[float, float, float, float] = (0.0, 0.0, 639.0, 479.0)
+    desired_speed_max_px_s: float = 300.0  # [px/s] |x_sd_dot| (the paper task: < 100)
+    desired_accel_max_px_s2: float = 5000.0  # [px/s^2] |x_sd_ddot| (the paper task: < 200)
+    desired_jump_px: float = 5.0  # [px] x_sd may move speed_max dt + this between samples
+    desired_force_rate_max_N_s: float = 200.0  # [N/s] |lambda_d_dot|
     stop_damping: tuple[float, float] = (4.0, 0.4)  # [N m s/rad] in STOP
     vision_timeout_s: float = 0.15  # vision older than this -> HOLD
     offset_rate_tau_s: float = 0.0  # low-pass of the camera offset's drift rate (0: not used)
@@ -191,6 +204,14 @@ class ControllerConfig:
         "seek_speed_px_s": (0.0, 100.0),
         "force_from_approach": (0, 1),
         "force_limit_samples": (1, 10000),
+        "reverse_force_limit_N": (0.1, 200.0),
+        "wrench_range_N": (1.0, 10000.0),
+        "image_size": (1.0, 100000.0),
+        "workspace_px": (0.0, 100000.0),
+        "desired_speed_max_px_s": (1.0, 100000.0),
+        "desired_accel_max_px_s2": (1.0, 1e7),
+        "desired_jump_px": (0.0, 10000.0),
+        "desired_force_rate_max_N_s": (0.0, 1e6),
         "stop_damping": (0.0, 100.0),
         "vision_timeout_s": (0.001, 10.0),
         "offset_rate_tau_s": (0.0, 10.0),
@@ -227,6 +248,13 @@ class Desired:
     constrained: bool = False
     active: bool = True  # False: no task (designer idle) -> hold where we are
     approach: bool = False  # the designer's APPROACH phase: free motion expected to end in contact
+    invalid: str = ""  # the source found the sample malformed (why): the controller holds
+
+    @classmethod
+    def rejected(cls, reason: str) -> Desired:
+        """A sample that did not pass its entry check (a malformed message): held over."""
+        nan = np.full(2, math.nan)
+        return cls(nan, nan, nan, math.nan, math.nan, invalid=reason)
 
     @classmethod
     def from_sample(cls, s: object) -> Desired:
@@ -274,6 +302,7 @@ class Output:
     theta_hat: np.ndarray = field(default_factory=lambda: np.zeros(0))
     vision_age_s: float = math.inf
     in_contact: bool = False
+    hold_reason: str = ""  # why the desired sample is not followed (or the STOP), else ""
 
 
 def _sign(x: float) -> float:
@@ -343,6 +372,7 @@ class VisualForceController:
         self._vel = Butterworth2(c.velocity_cutoff_hz, c.dt, 2)
         self._flt = Butterworth2(c.force_cutoff_hz, c.dt, 1) if c.force_cutoff_hz > 0 else None
         self._lam_buf = np.zeros(1)
+        self._f_last = np.zeros(3)  # the last finite JR3 force (a non-finite one is replaced)
         self._qd = np.zeros(2)
         self._q_prev: np.ndarray | None = None
         self._k_prev = 0
@@ -371,6 +401,12 @@ class VisualForceController:
         self._contact = False
         self._on_count = self._off_count = self._limit_count = 0
         self._stopped = False
+        self.stop_reason = ""
+        self._admitted: Desired | None = None  # the last desired sample inside the envelope
+        self._held: Desired | None = None  # that sample at rest, while samples are refused
+        self._t_desired: float | None = None  # time of the previous desired sample
+        self.desired_reason = ""  # why the current desired sample is refused ("" = followed)
+        self.rejected_desired = 0  # desired samples refused since reset
         self._hold: Desired | None = None
         self._last_desired: Desired | None = None
         self._z_seek: float | None = None  # [px] seek: the desired depth along i
@@ -412,10 +448,106 @@ class VisualForceController:
         fx, fy = c * f[0] - s * f[1], s * f[0] + c * f[1]
         return -(self._n[0] * fx + self._n[1] * fy)
 
+    # ---- the desired-trajectory envelope ----------------------------------------------------
+    def check_desired(self, t: float, des: Desired, q: np.ndarray | None = None) -> str:
+        """Why ``des`` is outside the envelope ("" if inside):
+
+        * non-finite, or flagged invalid by its source;
+        * x_sd outside the image, or outside the workspace box ``workspace_px`` in it;
+        * |x_sd_dot|, |x_sd_ddot| or |lambda_d_dot| above their limits; lambda_d outside
+          [0, force_limit_N];
+        * x_sd too far from the last admitted sample for the time since the previous one
+          (speed_max dt + desired_jump_px), unless it is within desired_jump_px of where the
+          camera model puts the tip now (``q``): the first sample of a task (after none or an
+          idle one) must start there.
+        """
+        c = self.cfg
+        if des.invalid:
+            return des.invalid
+        x0, x1 = float(des.x_sd[0]), float(des.x_sd[1])
+        v0, v1 = float(des.x_sd_dot[0]), float(des.x_sd_dot[1])
+        a0, a1 = float(des.x_sd_ddot[0]), float(des.x_sd_ddot[1])
+        lam, lam_dot = float(des.lambda_d), float(des.lambda_d_dot)
+        if not all(map(math.isfinite, (x0, x1, v0, v1, a0, a1, lam, lam_dot))):
+            return "desired: non-finite x_sd, x_sd_dot, x_sd_ddot, lambda_d or lambda_d_dot"
+        w, h = c.image_size
+        if not (0.0 <= x0 <= w - 1.0 and 0.0 <= x1 <= h - 1.0):
+            return f"desired: x_sd ({x0:.1f}, {x1:.1f}) px is outside the {w:.0f}x{h:.0f} image"
+        u0, v0_, u1, v1_ = c.workspace_px
+        if not (u0 <= x0 <= u1 and v0_ <= x1 <= v1_):
+            return (
+                f"desired: x_sd ({x0:.1f}, {x1:.1f}) px is outside the workspace {c.workspace_px}"
+            )
+        if math.hypot(v0, v1) > c.desired_speed_max_px_s:
+            return f"desired: |x_sd_dot| {math.hypot(v0, v1):.1f} px/s is above the limit"
+        if math.hypot(a0, a1) > c.desired_accel_max_px_s2:
+            return f"desired: |x_sd_ddot| {math.hypot(a0, a1):.1f} px/s^2 is above the limit"
+        if not 0.0 <= lam <= c.force_limit_N:
+            return f"desired: lambda_d {lam:.2f} N is outside [0, {c.force_limit_N}]"
+        if abs(lam_dot) > c.desired_force_rate_max_N_s:
+            return f"desired: |lambda_d_dot| {abs(lam_dot):.1f} N/s is above the limit"
+        ref, jump, gap = self._admitted, math.inf, 0.0
+        if ref is not None and self._t_desired is not None:
+            gap = max(t - self._t_desired, 0.0)
+            jump = math.hypot(x0 - float(ref.x_sd[0]), x1 - float(ref.x_sd[1]))
+        if jump <= c.desired_speed_max_px_s * gap + c.desired_jump_px:
+            return ""  # continues the admitted trajectory
+        if q is None or self._offset is None:
+            # no image of the tip yet: a task cannot be seen to start where the tip is (a
+            # sample admitted now would be driven to once the camera comes in, from wherever
+            # the arm is: a restarted controller or sim under a designer in mid-task)
+            return (
+                "desired: no image of the tip yet"
+                if ref is None
+                else f"desired: x_sd jumped {jump:.1f} px"
+            )
+        tip = self.model.image(q) + self._offset
+        off = math.hypot(x0 - float(tip[0]), x1 - float(tip[1]))
+        if off <= c.desired_jump_px:
+            return ""  # starts where the tip is
+        if ref is None:
+            return f"desired: x_sd starts {off:.1f} px from the tip"
+        return f"desired: x_sd jumped {jump:.1f} px in {1e3 * gap:.0f} ms"
+
+    def _admit(self, t: float, q: np.ndarray, des: Desired | None) -> Desired | None:
+        """The sample to follow: ``des`` inside the envelope, else the last admitted one at
+        rest (None before any: the INIT hold)."""
+        if des is None or (not des.active and not des.invalid):
+            # no task: the next one must start where the tip is
+            self._admitted, self._held, self.desired_reason = None, None, ""
+            return des
+        reason = self.check_desired(t, des, q)
+        self._t_desired = t
+        if not reason:
+            self._admitted, self._held, self.desired_reason = des, None, ""
+            return des
+        self.rejected_desired += 1
+        self.desired_reason = reason
+        base = self._admitted
+        if base is None:
+            return None
+        if self._held is None:
+            self._held = Desired(
+                base.x_sd.copy(),
+                np.zeros(2),
+                np.zeros(2),
+                base.lambda_d,
+                0.0,
+                base.constrained,
+                approach=base.approach,
+            )
+        return self._held
+
     # ---- the control step ------------------------------------------------------------------
     def step(self, t: float, q: np.ndarray, f_sensor: np.ndarray, des: Desired | None) -> Output:
+        """One control period at time ``t`` [s]: encoder angles ``q`` (finite, else
+        ValueError: the caller answers nothing and the plant's watchdog acts), the JR3 force
+        ``f_sensor`` (a non-finite one is replaced by the last finite one) and the desired
+        sample ``des`` (held over when outside the envelope, :meth:`check_desired`)."""
         c = self.cfg
         q = np.asarray(q, float)
+        if not (math.isfinite(t) and math.isfinite(q[0]) and math.isfinite(q[1])):
+            raise ValueError(f"step: t and q must be finite, got t={t}, q={q}")
         k = int(round(t / c.dt))
         self._q_hist[k % HISTORY], self._k_hist[k % HISTORY] = q, k
         self._t_hist[k % HISTORY] = t
@@ -431,10 +563,18 @@ class VisualForceController:
         # INIT lasts init_time_s from the first step, on whatever clock t runs (sim time from
         # 0 in lockstep, wall time since 1970 in realtime)
         initialising = t - self._t_first < c.init_time_s
-        lam = self._normal_force(q, np.asarray(f_sensor, float))
+        f_sensor = np.asarray(f_sensor, float)
+        lim = c.wrench_range_N  # NaN fails it too
+        if not (abs(f_sensor[0]) <= lim and abs(f_sensor[1]) <= lim):
+            # non-finite or beyond the sensor's range (a fault): never into the bias, the
+            # filter or the integrators (one 1e308 N sample made theta_hat NaN for good)
+            f_sensor = self._f_last
+        self._f_last = f_sensor
+        lam = self._normal_force(q, f_sensor)
         if self._flt is not None and not initialising:
             lam = float(self._flt(np.array([lam]), self._lam_buf)[0])
         vision_age = t - self._t_vision
+        des = self._admit(t, q, des)
 
         # INIT: zero the JR3 under a high-gain PD hold (theta_hat = 0, section X)
         if initialising or self._offset is None or des is None or not des.active:
@@ -447,14 +587,27 @@ class VisualForceController:
                 Output(tau=tau, phase=PHASE_INIT, lambda_meas=lam, vision_age_s=vision_age)
             )
 
-        # force limit: latched safe stop
-        self._limit_count = self._limit_count + 1 if lam > c.force_limit_N else 0
-        if self._limit_count >= c.force_limit_samples:
+        # force supervision: a latched safe stop on |lambda| above the limit, or on a wall
+        # that pulls (lambda below -reverse_force_limit_N: the tip pressing on the far side,
+        # or a sensor fault), for force_limit_samples steps
+        over = lam > c.force_limit_N or lam < -c.reverse_force_limit_N or not math.isfinite(lam)
+        self._limit_count = self._limit_count + 1 if over else 0
+        if self._limit_count >= c.force_limit_samples and not self._stopped:
             self._stopped = True
+            self.stop_reason = (
+                f"force: lambda = {lam:.1f} N for {c.force_limit_samples} steps, outside "
+                f"[-{c.reverse_force_limit_N}, {c.force_limit_N}] N; STOP until reset"
+            )
         if self._stopped:
             tau = -np.asarray(c.stop_damping) * qd
             return self._finish(
-                Output(tau=tau, phase=PHASE_STOP, lambda_meas=lam, vision_age_s=vision_age)
+                Output(
+                    tau=tau,
+                    phase=PHASE_STOP,
+                    lambda_meas=lam,
+                    vision_age_s=vision_age,
+                    hold_reason=self.stop_reason,
+                )
             )
 
         # contact detection with hysteresis
@@ -506,6 +659,8 @@ class VisualForceController:
         out.tau = np.array([min(max(t0, -l0), l0), min(max(t1, -l1), l1)])
         out.in_contact = self._contact
         out.theta_hat = self.theta_hat
+        if not out.hold_reason:
+            out.hold_reason = self.desired_reason
         return out
 
     def _law(self, t: float, q: np.ndarray, qd: np.ndarray, lam: float, des: Desired) -> Output:

@@ -58,6 +58,7 @@ from visforce_msgs.msg import (
 from visforce_tools.fastmsg import builder
 from visforce_tools.node_main import run_node
 from visforce_tools.params import P, declare
+from visforce_tools.rejects import Rejections
 from visforce_tools.rt import set_fifo_priority
 
 _header = builder(Header)
@@ -96,6 +97,14 @@ PARAMS = [
     P("vision_delay_s", 0.030, "lockstep: a frame is used this long after capture [s]", 0.0, 1.0),
     P("sync_timeout_s", 2.0, "lockstep: wall wait for a missing input [s]", 0.01, 60.0),
     P(
+        "first_sample_timeout_s",
+        0.2,
+        "lockstep: wall wait for an input not received yet since start, restart or reset "
+        "(its first sample may have gone out before the subscription matched) [s]",
+        0.0,
+        60.0,
+    ),
+    P(
         "sched_priority",
         0,
         "realtime clock: SCHED_FIFO priority of the controller's threads (0 = normal policy)",
@@ -112,6 +121,16 @@ def _ns(stamp: Any) -> int:
     return stamp.sec * NS + stamp.nanosec
 
 
+class _Refused:
+    """A desired sample that failed its entry check: its step goes ahead, and the core holds
+    over it (:meth:`visforce_control.constrained_control.Desired.rejected`)."""
+
+    phase = VisualForceTrajectory.PHASE_IDLE
+
+    def __init__(self, header: Any, reason: str) -> None:
+        self.header, self.reason = header, reason
+
+
 class ControllerNode(Node):
     def __init__(self, **kwargs: Any) -> None:
         super().__init__("controller", **kwargs)
@@ -126,16 +145,21 @@ class ControllerNode(Node):
         self.pub_state = self.create_publisher(
             VisualForceControllerState, "controller/state", history
         )
+        self.rejected = Rejections()  # rejected inputs, by "topic.field"
         self.create_subscription(JointState, "joint_states", self._on_state, reliable)
-        self.create_subscription(WrenchStamped, "jr3/wrench", self._on_wrench, reliable)
-        self.create_subscription(
-            ImageFeatures, "tracker/features", self._on_features, QoSProfile(depth=50)
-        )
+        self._subs = {
+            "/jr3/wrench": self.create_subscription(
+                WrenchStamped, "jr3/wrench", self._on_wrench, reliable
+            ),
+            "/tracker/features": self.create_subscription(
+                ImageFeatures, "tracker/features", self._on_features, QoSProfile(depth=50)
+            ),
+            "/trajectory/desired": self.create_subscription(
+                VisualForceTrajectory, "trajectory/desired", self._on_traj, reliable
+            ),
+        }
         self.create_subscription(
             CameraInfo, "camera/camera_info", self._on_info, QoSProfile(depth=50)
-        )
-        self.create_subscription(
-            VisualForceTrajectory, "trajectory/desired", self._on_traj, reliable
         )
         self.pub_hold = self.create_publisher(
             Bool,
@@ -201,31 +225,71 @@ class ControllerNode(Node):
         self._features: dict[int, ImageFeatures] = {}
         self._waiting_since: float | None = None
         self._next_k: int | None = None
+        self._seen: set[str] = set()  # inputs received since start, restart or reset
+        self._absent: set[str] = set()  # inputs that timed out and sent nothing since
+        self.skipped_states = 0  # lockstep: states the sim stepped past without us
+        self._first_state_wall: float | None = None  # first state since (re)start: wall time
+        self._last_state_ns: int | None = None
+        self._jump_to: int | None = None  # a state more than a second ahead, held in doubt
+        self._last_reason = ""
 
     # ---- inputs ------------------------------------------------------------------------
     def _on_wrench(self, w: WrenchStamped) -> None:
         f = w.wrench.force
-        if not (math.isfinite(f.x) and math.isfinite(f.y) and math.isfinite(f.z)):
-            self.get_logger().warn(
-                "/jr3/wrench: non-finite force ignored", throttle_duration_sec=1.0
+        lim = self.ctrl.cfg.wrench_range_N  # NaN fails it too
+        if not (abs(f.x) <= lim and abs(f.y) <= lim and abs(f.z) <= lim):
+            self._reject(
+                "jr3/wrench.wrench.force",
+                f"force ({f.x}, {f.y}, {f.z}) N non-finite or beyond {lim} N: ignored",
             )
             return
         self._last_wrench = value = np.array([f.x, f.y, f.z])
+        self._seen.add("/jr3/wrench")
+        self._absent.discard("/jr3/wrench")
         if self.lockstep:
             self._wrench[_ns(w.header.stamp)] = value
             self._try_step()
 
+    def _reject(self, field: str, what: str) -> None:
+        """Count a rejected input under ``field`` ("<topic>.<field>") and log why (throttled
+        per key: :class:`visforce_tools.rejects.Rejections`)."""
+        self.rejected.reject(self.get_logger(), field, what)
+
     def _on_traj(self, msg: VisualForceTrajectory) -> None:
+        """A desired sample. A malformed one (a non-finite value, an unknown phase) is kept as
+        a refused sample, so that its step is not waited for and the core holds over it."""
+        bad = ""
+        for name in ("x_sd", "x_sd_dot", "x_sd_ddot", "lambda_d", "lambda_d_dot"):
+            v = getattr(msg, name)
+            if not all(map(math.isfinite, v if hasattr(v, "__len__") else (v,))):
+                bad = name
+                break
+        if not bad and msg.phase > VisualForceTrajectory.PHASE_CONSTRAINED:
+            bad = "phase"
+        if bad:
+            self._reject(f"trajectory/desired.{bad}", "malformed sample: the controller holds")
+            msg = _Refused(msg.header, f"trajectory/desired.{bad}: malformed")
         self._last_traj = msg
+        self._seen.add("/trajectory/desired")
+        self._absent.discard("/trajectory/desired")
         if self.lockstep:
             self._traj[_ns(msg.header.stamp)] = msg
             self._try_step()
 
     def _on_info(self, msg: CameraInfo) -> None:
         if self.lockstep:
-            bisect.insort(self._expected, _ns(msg.header.stamp))
+            k = _ns(msg.header.stamp)
+            last = self._last_state_ns
+            if last is not None and not last - NS < k <= last + NS:
+                # a frame from the past would be waited for forever; one from the far future
+                # would never be due: neither is a frame of this run
+                self._reject("camera/camera_info.header.stamp", f"frame t={k / NS:.3f} s ignored")
+                return
+            bisect.insort(self._expected, k)
 
     def _on_features(self, msg: ImageFeatures) -> None:
+        self._seen.add("/tracker/features")
+        self._absent.discard("/tracker/features")
         if self.lockstep:
             self._features[_ns(msg.header.stamp)] = msg
             self._try_step()
@@ -234,26 +298,71 @@ class ControllerNode(Node):
 
     def _apply_features(self, msg: ImageFeatures) -> None:
         if msg.status == ImageFeatures.TRACKING and len(msg.u) >= 1 and len(msg.v) >= 1:
-            ok = self.ctrl.vision(_ns(msg.header.stamp) / NS, np.array([msg.u[0], msg.v[0]]))
+            u, v = float(msg.u[0]), float(msg.v[0])
+            w, h = self.ctrl.cfg.image_size
+            if not (math.isfinite(u) and math.isfinite(v) and -0.5 <= u <= w and -0.5 <= v <= h):
+                self._reject("tracker/features.u", f"marker ({u}, {v}) px outside the image")
+                self.ctrl.lose_vision()
+                return
+            ok = self.ctrl.vision(_ns(msg.header.stamp) / NS, np.array([u, v]))
             if not ok:
-                self.get_logger().warn(
-                    "/tracker/features: frame older than the encoder "
-                    "history or not finite, ignored",
-                    throttle_duration_sec=1.0,
+                self._reject(
+                    "tracker/features.header.stamp", "frame older than the encoder history"
                 )
         else:
+            if msg.status not in (ImageFeatures.LOST, ImageFeatures.ERROR):
+                self._reject("tracker/features.status", f"status {msg.status} taken as LOST")
             self.ctrl.lose_vision()
 
     def _on_state(self, js: JointState) -> None:
         if len(js.position) != 2 or not all(map(math.isfinite, js.position)):
-            self.get_logger().error(
-                f"/joint_states: need 2 finite positions, got {list(js.position)}; "
-                "not answered (the sim's watchdog applies its safe torque)",
-                throttle_duration_sec=1.0,
+            self._reject(
+                "joint_states.position",
+                f"need 2 finite positions, got {list(js.position)}; not answered (the sim's "
+                "watchdog applies its safe torque)",
+            )
+            return
+        if js.name and list(js.name) != self._joint_names:
+            self._reject(
+                "joint_states.name", f"joints {list(js.name)}, expected {self._joint_names}"
             )
             return
         if self.lockstep:
-            self._states[_ns(js.header.stamp)] = js
+            k = _ns(js.header.stamp)
+            last = self._last_state_ns
+            if last is not None and k + NS <= last:
+                # time went back a second or more: the sim restarted; so does the controller
+                self.get_logger().info(
+                    f"/joint_states: time went back to {k / NS:.3f} s; the controller restarts"
+                )
+                self.ctrl.reset()
+                self._reset_buffers()
+            elif (
+                last is not None
+                and k > last + NS
+                and self._jump_to is not None
+                and 0 < k - self._jump_to <= NS
+            ):
+                # a second state after a jump of more than a second: the clock did jump (or
+                # one stray old stamp restarted us and the run goes on): restart from here
+                self.get_logger().info(
+                    f"/joint_states: time jumped to {k / NS:.3f} s; the controller restarts"
+                )
+                self.ctrl.reset()
+                self._reset_buffers()
+            elif last is not None and not last < k <= last + NS:
+                # stale, repeated, or a jump of more than a second ahead: not this run's next
+                self._jump_to = k if k > last else None
+                self._reject(
+                    "joint_states.header.stamp",
+                    f"stamp {k / NS:.3f} s after {last / NS:.3f} s ignored",
+                )
+                return
+            self._jump_to = None
+            self._last_state_ns = k
+            self._states[k] = js
+            if self._first_state_wall is None:
+                self._first_state_wall = time.monotonic()
             self._try_step()
         else:
             self._compute(js, self._last_wrench, self._last_traj)
@@ -262,6 +371,21 @@ class ControllerNode(Node):
 
     # ---- lockstep synchronisation ----------------------------------------------------
     def _try_step(self) -> None:
+        if len(self._states) > 1:
+            # the sim publishes state k + 1 only after the command for k, so more than one
+            # state waiting means it stepped on without us (its watchdog timed out): only the
+            # newest can still be answered
+            newest = max(self._states)
+            stale = [k for k in self._states if k < newest]
+            for k in stale:
+                del self._states[k]
+            self.skipped_states += len(stale)
+            self._waiting_since = None
+            self.get_logger().warn(
+                f"{len(stale)} state(s) before t={newest / NS:.3f} s skipped: the sim stepped "
+                f"without the controller ({self.skipped_states} so far)",
+                throttle_duration_sec=1.0,
+            )
         while self._states:
             k = min(self._states)
             js = self._states[k]
@@ -278,13 +402,17 @@ class ControllerNode(Node):
                 now = time.monotonic()
                 if self._waiting_since is None:
                     self._waiting_since = now
-                if now - self._waiting_since < self.p["sync_timeout_s"]:
+                patience = self._patience(missing)
+                if now - self._waiting_since < patience:
                     return
-                self.get_logger().warn(
-                    f"step t={k / NS:.3f} s: no {', '.join(missing)} within "
-                    f"{self.p['sync_timeout_s']} s; going ahead without",
-                    throttle_duration_sec=1.0,
-                )
+                if patience > 0.0:
+                    self.get_logger().warn(
+                        f"step t={k / NS:.3f} s: no {', '.join(missing)} within "
+                        f"{patience} s; going ahead without (not waited for again until it "
+                        "sends)",
+                        throttle_duration_sec=1.0,
+                    )
+                self._absent.update(missing)
             self._waiting_since = None
             wrench = self._wrench.pop(k, self._last_wrench)
             traj = self._traj.pop(k, self._last_traj)
@@ -293,6 +421,13 @@ class ControllerNode(Node):
                 for old in [s for s in buf if s < k]:
                     del buf[old]
             self._compute(js, wrench, traj)
+            if self._first_state_wall is not None and self._first_state_wall > 0.0:
+                self.get_logger().info(
+                    f"first answer (t={k / NS:.3f} s) "
+                    f"{1e3 * (time.monotonic() - self._first_state_wall):.1f} ms after the first "
+                    "state since start, restart or reset"
+                )
+                self._first_state_wall = 0.0  # said once
             # frames due now are fused after this step (the encoder history then holds their
             # capture time) and act from the next step on, in capture order
             for s in due:
@@ -303,18 +438,44 @@ class ControllerNode(Node):
                     self.ctrl.lose_vision()
             self._expected = [s for s in self._expected if s > horizon]
 
+    def _patience(self, missing: list[str]) -> float:
+        """How long to wait for the missing inputs:
+
+        * ``sync_timeout_s`` for an input that has been sending;
+        * not at all for one that timed out and has sent nothing since (its node is gone or
+          restarting: its next sample is taken as soon as it arrives), or that has no
+          publisher;
+        * ``first_sample_timeout_s`` for one not received yet since start, restart or reset
+          (its sample of this step may have gone out before the subscription matched).
+        """
+        wait = 0.0
+        for topic in missing:
+            if topic in self._absent:
+                continue
+            if topic in self._seen:
+                return float(self.p["sync_timeout_s"])
+            if self._subs[topic].get_publisher_count() > 0:
+                wait = float(self.p["first_sample_timeout_s"])
+        return wait
+
     # ---- the control step ------------------------------------------------------------
     def _compute(self, js: JointState, force: np.ndarray, traj: VisualForceTrajectory | None):
         t0 = time.perf_counter()
         t = _ns(js.header.stamp) / NS
         des = None
-        if traj is not None and traj.phase != VisualForceTrajectory.PHASE_IDLE:
+        if isinstance(traj, _Refused):
+            des = Desired.rejected(traj.reason)
+        elif traj is not None and traj.phase != VisualForceTrajectory.PHASE_IDLE:
             if self.lockstep:  # the sample of this very step
                 des = Desired.from_sample(traj)
             else:  # the latest sample, carried to this state's time
                 s = extrapolate(sample_of(traj), t - _ns(traj.header.stamp) / NS)
                 des = Desired.from_sample(s)
         out = self.ctrl.step(t, np.asarray(js.position, float), force, des)
+        if out.hold_reason != self._last_reason:
+            self._last_reason = out.hold_reason
+            if out.hold_reason:
+                self.get_logger().warn(f"holding: {out.hold_reason}", throttle_duration_sec=1.0)
         # new messages per publish (in a container with intra-process delivery the subscribers
         # get the very objects), built by visforce_tools.fastmsg: the state message took
         # ~15 us through its constructor and setters; the core's arrays are new every step
@@ -350,6 +511,8 @@ class ControllerNode(Node):
                 vision_stale=stale,
                 vision_age_s=float(min(out.vision_age_s, 1e9)),
                 compute_time_s=time.perf_counter() - t0,
+                hold_reason=out.hold_reason,
+                rejected_inputs=sum(self.rejected.values()) + self.ctrl.rejected_desired,
             )
         )
 

@@ -67,6 +67,7 @@ from visforce_msgs.srv import LoadTask
 from visforce_tools.fastmsg import builder
 from visforce_tools.node_main import run_node
 from visforce_tools.params import P, declare
+from visforce_tools.rejects import Rejections
 
 PHASE_HOLD = VisualForceControllerState.PHASE_HOLD
 _ZERO2 = (0.0, 0.0)
@@ -147,6 +148,8 @@ class DesignerNode(Node):
         self._segment = -1
         self._finished = False
         self.ticks = 0
+        self.rejected = Rejections()  # rejected inputs, by "topic.field"
+        self._jump_to: int | None = None  # a tick more than a second ahead, held in doubt
 
         reliable = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)  # 1 s at 1 kHz
         self.pub = self.create_publisher(VisualForceTrajectory, "/trajectory/desired", reliable)
@@ -334,10 +337,21 @@ class DesignerNode(Node):
         )
 
     # -- inputs ------------------------------------------------------------------------------
+    def _reject(self, field: str, what: str) -> None:
+        """Count a rejected input under ``field`` ("<topic>.<field>") and log why (throttled
+        per key: :class:`visforce_tools.rejects.Rejections`)."""
+        self.rejected.reject(self.get_logger(), field, what)
+
     def _on_features(self, msg: ImageFeatures) -> None:
         if msg.status != ImageFeatures.TRACKING or len(msg.u) < 1 or len(msg.v) < 1:
             return
-        self.position = (float(msg.u[0]), float(msg.v[0]))
+        u, v = float(msg.u[0]), float(msg.v[0])
+        cam = self.limits().camera  # a marker outside the image is no tracked position (its
+        # idle samples were published there, and a waiting task failed to start for good)
+        if not (0.0 <= u <= cam.width - 1 and 0.0 <= v <= cam.height - 1):  # (NaN too)
+            self._reject("tracker/features.u", f"marker ({u}, {v}) px ignored")
+            return
+        self.position = (u, v)
         self._position_ns = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
         if self.start_requested:
             self._try_start(from_frame=True)
@@ -361,11 +375,28 @@ class DesignerNode(Node):
 
     def _tick(self, stamp_ns: int, stamp: Any) -> None:
         dt = 0 if self._last_stamp_ns is None else stamp_ns - self._last_stamp_ns
-        if dt < 0:
+        if dt <= -1_000_000_000:  # a second or more back: the clock restarted (a new sim)
             self.get_logger().warn(
-                f"time went backwards by {-dt * 1e-9:.6f} s; task time not advanced"
+                f"time went back by {-dt * 1e-9:.3f} s (a restarted clock); task time not "
+                "advanced"
             )
             dt = 0
+        elif (
+            dt > 1_000_000_000
+            and self._jump_to is not None
+            and (0 <= stamp_ns - self._jump_to <= 1_000_000_000)
+        ):  # a second tick after a jump: the clock did jump (a stalled process); go on
+            self.get_logger().warn(f"time jumped by {dt * 1e-9:.3f} s; task time not advanced")
+            dt = 0
+        elif dt < 0 or dt > 1_000_000_000:
+            # a stale tick, or a jump of more than a second: not this clock's next tick (the
+            # task time would jump with it)
+            self._jump_to = stamp_ns if dt > 0 else None
+            self._reject(
+                "clock.clock", f"tick {stamp_ns * 1e-9:.3f} s ignored (dt {dt * 1e-9:.3f} s)"
+            )
+            return
+        self._jump_to = None
         self._last_stamp_ns = stamp_ns
         traj = self.traj
         if self._start_ns is not None and traj is not None:

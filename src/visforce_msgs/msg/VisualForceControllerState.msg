@@ -36,3 +36,8 @@ bool[2] tau_saturated      # true where the torque limit clipped the command
 bool vision_stale          # true when the last valid image is older than the stale limit
 float64 vision_age_s       # [s] age of the last valid image feature at this step
 float64 compute_time_s     # [s] wall time of this control step
+string hold_reason         # why the desired sample is not followed (refused: outside the
+                           # image, the workspace or the speed envelope, malformed) or why the
+                           # controller stopped (force supervision); "" while following
+uint32 rejected_inputs     # inputs refused since start or reset (every topic, and desired
+                           # samples outside the envelope)

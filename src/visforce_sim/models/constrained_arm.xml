@@ -82,8 +82,15 @@
     <geom name="floor" type="plane" pos="0 0 -0.03" size="1.5 1.5 0.25" rgba="0.18 0.19 0.21 1"/>
 
     <!-- Steel wall at the tip's height; face at x_b = x_w - r_tip = 0.009755 m, spanning base
-         y in [-0.34, -0.04] (world y in [0.04, 0.34]). -->
-    <geom name="wall" class="steel" type="box" pos="-0.005245 0.19 -0.0075"
+         y in [-0.34, -0.04] (world y in [0.04, 0.34]). The box the tip collides with
+         ("wall") reaches 0.3 m behind the face, so that no tip speed the arm can reach
+         tunnels through it (a sphere whose centre passes the box's centre plane is pushed
+         out of the far side; test_sim_core drives the arm into it at saturated torque). It
+         is in geom group 3, which the camera does not draw; the camera sees "wall_visual",
+         a 30 mm slab with the same face. -->
+    <geom name="wall" class="steel" type="box" group="3" pos="-0.140245 0.19 -0.0075"
+          size="0.15 0.15 0.0225"/>
+    <geom name="wall_visual" class="steel" type="box" pos="-0.005245 0.19 -0.0075"
           size="0.015 0.15 0.0225"/>
 
     <!-- Overhead camera; pose and fovy are overwritten at load (visforce_sim.camera). -->

@@ -386,6 +386,7 @@ class Station:
         self._jr3_site = m.site(JR3_SITE).id
         self._tip_geom = m.geom(TIP_GEOM).id
         self._wall_geom = m.geom(WALL_GEOM).id
+        self._wall_visual_geom = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "wall_visual")
 
         # Base frame and marker plane, from the kinematics at q = 0.
         s = self._scratch
@@ -489,25 +490,28 @@ class Station:
         beta_v = float(p.beta_s[1])
         x_w = (beta_v - self.cfg.wall_v_px) / abs(p.alpha_h)
         r_tip = float(m.geom_size[self._tip_geom, 0])
-        g = self._wall_geom
-        half = m.geom_size[g].copy()  # (thickness/2 along n, length/2 along t, height/2)
         lo, hi = self.cfg.wall_span
-        half[1] = 0.5 * (hi - lo)
-        centre_b2 = normal * (x_w - r_tip - half[0]) + tangent * (0.5 * (lo + hi))
-        # keep the MJCF's vertical placement of the box relative to the tip plane
-        z_off_w = float(m.geom_pos[g, 2]) - float((self.R_wb @ np.array([0, 0, tip_z_b]))[2])
-        centre_w = self.p_wb + self.R_wb @ np.array([centre_b2[0], centre_b2[1], tip_z_b])
-        centre_w[2] += z_off_w
         ex = self.R_wb @ np.array([normal[0], normal[1], 0.0])
         ez = np.array([0.0, 0.0, 1.0])
         ey = np.cross(ez, ex)
         quat = np.zeros(4)
         mujoco.mju_mat2Quat(quat, np.column_stack([ex, ey, ez]).ravel())
-        m.geom_pos[g] = centre_w
-        m.geom_quat[g] = quat
-        m.geom_size[g] = half
-        m.geom_rbound[g] = float(np.linalg.norm(half))
-        m.geom_aabb[g] = np.concatenate([np.zeros(3), half])
+        # the collision box and the slab the camera sees: the same face, their own thickness
+        for g in (self._wall_geom, self._wall_visual_geom):
+            if g < 0:
+                continue
+            half = m.geom_size[g].copy()  # (thickness/2 along n, length/2 along t, height/2)
+            half[1] = 0.5 * (hi - lo)
+            centre_b2 = normal * (x_w - r_tip - half[0]) + tangent * (0.5 * (lo + hi))
+            # keep the MJCF's vertical placement of the box relative to the tip plane
+            z_off_w = float(m.geom_pos[g, 2]) - float((self.R_wb @ np.array([0, 0, tip_z_b]))[2])
+            centre_w = self.p_wb + self.R_wb @ np.array([centre_b2[0], centre_b2[1], tip_z_b])
+            centre_w[2] += z_off_w
+            m.geom_pos[g] = centre_w
+            m.geom_quat[g] = quat
+            m.geom_size[g] = half
+            m.geom_rbound[g] = float(np.linalg.norm(half))
+            m.geom_aabb[g] = np.concatenate([np.zeros(3), half])
         return Wall(
             x_w=float(x_w),
             normal=normal,

@@ -24,6 +24,7 @@ from sensor_msgs.msg import CameraInfo, Image
 from visforce_msgs.msg import ImageFeatures
 from visforce_tools.node_main import run_node
 from visforce_tools.params import P, declare
+from visforce_tools.rejects import Rejections
 from visforce_tools.rt import set_fifo_priority
 from visforce_vision.marker_tracker import ERROR, TRACKING, MarkerTracker, TrackerConfig, as_rgb
 
@@ -63,6 +64,7 @@ class TrackerNode(Node):
         self.create_subscription(CameraInfo, "camera/camera_info", self._on_info, qos)
         self.camera_info: CameraInfo | None = None
         self.frames = 0
+        self.rejected = Rejections()  # rejected inputs, by "topic.field"
         problem = set_fifo_priority(int(self.p["sched_priority"]))
         if problem:
             self.get_logger().warn(f"sched_priority: {problem}")
@@ -76,10 +78,32 @@ class TrackerNode(Node):
                 return str(exc)
         return None
 
+    def _reject(self, field: str, what: str) -> None:
+        """Count a rejected input under ``field`` ("<topic>.<field>") and log why (throttled
+        per key: :class:`visforce_tools.rejects.Rejections`)."""
+        self.rejected.reject(self.get_logger(), field, what)
+
     def _on_info(self, msg: CameraInfo) -> None:
+        if not (0 < msg.width <= 65535 and 0 < msg.height <= 65535):
+            self._reject("camera/camera_info.width", f"size {msg.width}x{msg.height} ignored")
+            return
         self.camera_info = msg
 
     def _on_image(self, img: Image) -> None:
+        info = self.camera_info
+        if info is not None and (img.width, img.height) != (info.width, info.height):
+            # a frame of another size than the calibration: its pixels are not the camera's
+            self._reject(
+                "camera/image_raw.width",
+                f"{img.width}x{img.height} frame, camera_info says {info.width}x{info.height}",
+            )
+            self.frames += 1
+            out = ImageFeatures(header=img.header, status=ERROR)
+            out.reason = (
+                f"size: {img.width}x{img.height} frame, camera_info {info.width}x{info.height}"
+            )
+            self.pub.publish(out)
+            return
         det = self.tracker.track(img.data, img.width, img.height, img.step, img.encoding)
         self.frames += 1
         out = ImageFeatures()
@@ -88,10 +112,9 @@ class TrackerNode(Node):
         out.quality, out.processing_time_s = det.quality, det.processing_time_s
         if det.status == TRACKING:
             out.ids, out.u, out.v = [int(self.p["marker_id"])], [det.u], [det.v]
-        elif det.status == ERROR:
-            self.get_logger().warn(
-                f"/camera/image_raw frame rejected: {det.reason}", throttle_duration_sec=2.0
-            )
+        elif det.status == ERROR:  # the core's reason starts with the field it names
+            field = det.reason.split(":", 1)[0].strip().replace("width/height", "width")
+            self._reject(f"camera/image_raw.{field}", f"frame rejected: {det.reason}")
         self.pub.publish(out)
         if self.p["debug_image"] and det.status != ERROR:
             self.pub_debug.publish(self._debug(img, det))
