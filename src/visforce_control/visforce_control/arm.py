@@ -131,7 +131,55 @@ class JointMapper:
                 q_dot = np.zeros(self.n)
                 break
         self.limited = frozen
+        if not np.all(np.isfinite(q_dot)):
+            raise ValueError(f"solve: non-finite solution {q_dot.tolist()}")
         scale = float(np.max(np.abs(q_dot) / self.v_max))
         if scale > 1.0:
             q_dot /= scale
         return q_dot
+
+
+class StampGuard:
+    """Orders the stamps of one input stream of a run (no ROS, no clock of its own).
+
+    ``check(k)`` says what a sample stamped ``k`` [ns] is to the run:
+
+    * ``"ok"``: the first sample, a repeat of the last stamp, or a step forward by less than
+      ``jump_ns`` (the run goes on; ``last`` becomes ``k``);
+    * ``"stale"``: older than the last one by less than ``jump_ns`` (out of order, old), and
+    * ``"jump"``: farther than ``jump_ns`` from the last one, either way: either garbage or the
+      first sample of a new run (a restarted source, which starts again from 0 however short
+      the old run was). Either is kept as a candidate, not taken;
+    * ``"restart"``: it continues the candidate of the jump just before (a step forward from it
+      by less than ``jump_ns``; a repeat does not, a burst of one bad message is no run): the
+      source restarted; ``start`` is the stamp of the new run's first sample, ``last`` becomes
+      ``k``.
+
+    A run is so never left for one bad stamp, however far it points, and a source that really
+    restarted is followed from its second sample on.
+    """
+
+    def __init__(self, jump_ns: int) -> None:
+        self.jump_ns = int(jump_ns)
+        self.last: int | None = None  # the run's last stamp
+        self.start: int | None = None  # the run's first stamp
+        self._candidate: int | None = None  # the stamp of the last jump
+
+    def reset(self) -> None:
+        self.last = self.start = self._candidate = None
+
+    def check(self, k: int) -> str:
+        k = int(k)
+        if self.last is None:
+            self.last = self.start = k
+            return "ok"
+        d = k - self.last
+        if 0 <= d < self.jump_ns:
+            self.last, self._candidate = k, None
+            return "ok"
+        c = self._candidate
+        if c is not None and 0 < k - c < self.jump_ns:
+            self.start, self.last, self._candidate = c, k, None
+            return "restart"
+        self._candidate = k
+        return "stale" if -self.jump_ns < d < 0 else "jump"

@@ -28,6 +28,32 @@ at run time (``visforce param set /eih/servo method pbvs``); each law has its ow
 ``servo/teach_goal``. With fewer than ``min_points`` of the goal's points tracked the node
 commands a zero twist (the arm holds) and says why in ``servo/state``; it resumes when they
 return.
+
+Bad input (each rejection is logged, at most once a second per field, and counted in
+``self.rejected`` by ``"<topic>.<field>"``; nothing rejected reaches the law's integrators):
+  features            ids, u and v of different lengths, repeated ids
+                      (``.ids``, ``.u``, ``.v``), a status that is not
+                      TRACKING/LOST/ERROR (``.status``), a frame older than the last or a
+                      repeat of it, or one that jumps by ``JUMP_NS`` or more from it either
+                      way (``.header.stamp``): the frame is not stepped, the twist for it is
+                      zero; a frame after a gap that is within ``FRAME_WINDOW_NS`` of the
+                      measured twists' time (a restarted tracker) is the run's and stepped.
+                      The frame after a jump that continues it (the sim restarted)
+                      restarts the run (as servo/reset) and is stepped. A TRACKING point
+                      with a non-finite pixel or one outside the camera_info's image (by
+                      more than ``PIXEL_SLACK``; ``.u``/``.v``) is taken as LOST. Ids not in
+                      the goal are not used. A point_status of another length than ids
+                      (``.point_status``, counted): the message's status stands for every
+                      point.
+  camera/camera_info  a k that is not a finite pinhole calibration (fx, fy in (0, 1e6],
+                      |cx|, |cy| <= 1e6, second-row skew 0, last row 0 0 1; ``.k``): ignored.
+  camera_twist        non-finite, |v| > ``MAX_SPEED_M_S`` or |omega| > ``MAX_RATE_RAD_S``
+                      (``.twist``), older than the last or a jump (``.header.stamp``, as
+                      features; the sample after a jump that continues it restarts the
+                      measured history): ignored.
+  sim/ground_truth    (read only for ibvs_depth true) feature_ids and feature_depth of
+                      different lengths or a depth not finite in (0, 100] m
+                      (``.feature_depth``): ignored.
 """
 
 from __future__ import annotations
@@ -46,14 +72,21 @@ from sensor_msgs.msg import CameraInfo
 from std_msgs.msg import Header
 from std_srvs.srv import Trigger
 
+from visforce_control.arm import StampGuard
 from visforce_control.servo.session import IBVS_DEPTHS, METHODS, ServoConfig, ServoSession
 from visforce_msgs.msg import EyeInHandGroundTruth, ImageFeatures, VisualServoState
 from visforce_tools.node_main import run_node
 from visforce_tools.params import P, declare
+from visforce_tools.rejects import Rejections
 
 NS = 1_000_000_000
 TWIST_HISTORY = 2000  # [states] of measured twists kept (2 s at 1 kHz)
-RESTART_NS = NS  # a measured twist stamped 1 s or more before the last one: the sim restarted
+JUMP_NS = NS  # a stamp this far from the last one (either way) is a jump (or a restart)
+MAX_SPEED_M_S = 20.0  # a measured camera twist beyond these is not real (the TX90's joint
+MAX_RATE_RAD_S = 50.0  # limits give the camera at most about 10 m/s and 25 rad/s)
+PIXEL_SLACK = 2.0  # [px] a tracked point this far outside the image is not real
+STATUSES = (ImageFeatures.TRACKING, ImageFeatures.LOST, ImageFeatures.ERROR)
+FRAME_WINDOW_NS = NS // 5  # a frame after a gap is the run's when this near its measured time
 
 _D = ServoConfig()
 #: each law keeps its own gains (``<method>.k`` ...), so a switch of ``method`` at run time
@@ -131,6 +164,10 @@ class ServoNode(Node):
         self._twist_ns: list[int] = []
         self._twists: dict[int, np.ndarray] = {}
         self._depths: dict[int, dict[int, float]] = {}
+        self._size: tuple[int, int] | None = None  # camera_info's (width, height), if given
+        self._frames = StampGuard(JUMP_NS)  # the features' stamps
+        self._twist_stamps = StampGuard(JUMP_NS)  # the measured twists' stamps
+        self.rejected = Rejections()  # rejected inputs by "<topic>.<field>"
         self._goal_pending = self._read_goal_file(self.p["goal_file"])
         reliable = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
         self.pub_twist = self.create_publisher(TwistStamped, "twist_cmd", reliable)
@@ -205,14 +242,32 @@ class ServoNode(Node):
         return ids, px
 
     # ---- inputs ------------------------------------------------------------------------
+    def _reject(self, key: str, why: str) -> None:
+        """Count a rejected input under ``key`` ("<topic>.<field>") and log why (throttled
+        per key: :class:`visforce_tools.rejects.Rejections`)."""
+        self.rejected.reject(self.get_logger(), key, why)
+
     def _on_info(self, msg: CameraInfo) -> None:
         K = np.asarray(msg.k, float).reshape(3, 3)
-        if not np.all(np.isfinite(K)) or abs(np.linalg.det(K)) < 1e-9:
-            self.get_logger().warn(
-                "camera/camera_info: k is not an invertible finite calibration; ignored",
-                throttle_duration_sec=1.0,
+        with np.errstate(all="ignore"):
+            ok = (
+                np.all(np.isfinite(K))
+                and 0.0 < K[0, 0] <= 1e6
+                and 0.0 < K[1, 1] <= 1e6
+                and abs(K[0, 1]) <= 1e6
+                and abs(K[0, 2]) <= 1e6
+                and abs(K[1, 2]) <= 1e6
+                and K[1, 0] == 0.0
+                and K[2].tolist() == [0.0, 0.0, 1.0]
+            )
+        if not ok:
+            self._reject(
+                "camera/camera_info.k",
+                f"{K.reshape(-1).tolist()} is not a finite pinhole calibration; ignored",
             )
             return
+        w, h = int(msg.width), int(msg.height)
+        self._size = (w, h) if w > 0 and h > 0 else None
         if self._A is None or not np.allclose(K, self._A):
             self._A = K
             goal = self.session.goal if self.session is not None else None
@@ -229,14 +284,32 @@ class ServoNode(Node):
         t = msg.twist
         z = np.array([t.linear.x, t.linear.y, t.linear.z, t.angular.x, t.angular.y, t.angular.z])
         if not np.all(np.isfinite(z)):
-            self.get_logger().warn("camera_twist: non-finite; ignored", throttle_duration_sec=1.0)
+            self._reject("camera_twist.twist", f"non-finite {z.tolist()}; ignored")
+            return
+        if np.linalg.norm(z[:3]) > MAX_SPEED_M_S or np.linalg.norm(z[3:]) > MAX_RATE_RAD_S:
+            self._reject(
+                "camera_twist.twist",
+                f"{z.tolist()} beyond |v| {MAX_SPEED_M_S} m/s, |omega| {MAX_RATE_RAD_S} rad/s; "
+                "ignored",
+            )
             return
         k = _ns(msg.header.stamp)
-        if self._twist_ns and k <= self._twist_ns[-1]:
-            if self._twist_ns[-1] - k < RESTART_NS:
-                return  # out of order or repeated
-            self._forget_inputs()  # time went back by more: the sim restarted
-            self.get_logger().info("camera_twist: time went back; the measured history restarts")
+        last = self._twist_stamps.last
+        verdict = self._twist_stamps.check(k)
+        if verdict == "ok" and self._twist_ns and k == self._twist_ns[-1]:
+            return  # a repeat (the arm answered a state twice): the same twist
+        if verdict in ("stale", "jump"):
+            self._reject(
+                "camera_twist.header.stamp",
+                f"t = {k / NS:.3f} s {'is older than' if verdict == 'stale' else 'jumps from'} "
+                f"the last one ({last / NS:.3f} s); ignored",
+            )
+            return
+        if verdict == "restart":  # time jumped and went on from there: the sim restarted
+            self._twist_ns.clear()
+            self._twists.clear()
+            self._depths.clear()
+            self.get_logger().info("camera_twist: time jumped; the measured history restarts")
         self._twist_ns.append(k)
         self._twists[k] = z
         if len(self._twist_ns) > TWIST_HISTORY:
@@ -245,9 +318,15 @@ class ServoNode(Node):
     def _on_truth(self, msg: EyeInHandGroundTruth) -> None:
         if self.p["method"] != "ibvs" or self.p["ibvs_depth"] != "true":
             return
-        self._depths[_ns(msg.header.stamp)] = dict(
-            zip(msg.feature_ids, msg.feature_depth, strict=False)
-        )
+        d = np.asarray(msg.feature_depth, float)
+        if len(msg.feature_ids) != len(d) or not np.all(np.isfinite(d) & (d > 0) & (d <= 100)):
+            self._reject(
+                "sim/ground_truth.feature_depth",
+                f"{len(msg.feature_ids)} ids, depths {d.tolist()}: need one finite depth in "
+                "(0, 100] m per id; ignored",
+            )
+            return
+        self._depths[_ns(msg.header.stamp)] = dict(zip(msg.feature_ids, d.tolist(), strict=True))
         if len(self._depths) > TWIST_HISTORY:
             del self._depths[min(self._depths)]
 
@@ -256,9 +335,52 @@ class ServoNode(Node):
         i = bisect.bisect_right(self._twist_ns, k) - 1
         return self._twists[self._twist_ns[i]] if i >= 0 else np.zeros(6)
 
+    def _features_bad(self, msg: ImageFeatures) -> tuple[str, str]:
+        """(field, why) of a features message that cannot be stepped, or ("", "")."""
+        n = len(msg.ids)
+        for name in ("u", "v"):
+            if len(getattr(msg, name)) != n:
+                return name, f"{n} ids but {len(getattr(msg, name))} {name}"
+        if len(set(msg.ids)) != n:
+            return "ids", f"repeated ids {list(msg.ids)}"
+        if msg.status not in STATUSES:
+            return "status", f"{msg.status} is not TRACKING, LOST or ERROR"
+        return "", ""
+
     def _on_features(self, msg: ImageFeatures) -> None:
-        self._last_features = msg
+        self._last_features = msg  # (a teach from a malformed one is refused)
         k = _ns(msg.header.stamp)
+        field, why = self._features_bad(msg)
+        if field:
+            self._reject(f"features.{field}", f"{why}; zero twist for the frame")
+            self._publish(msg.header.stamp, None, "malformed features")
+            return
+        last = self._frames.last
+        verdict = self._frames.check(k)
+        if verdict == "ok" and k == last:
+            verdict = "stale"  # a repeated frame: stepped once only
+        now = self._twist_stamps.last  # the run's time, from the 1 kHz measured twists
+        if verdict == "jump" and k > last and now is not None and abs(k - now) < FRAME_WINDOW_NS:
+            # frames resume after a gap (a restarted tracker) at the run's time: taken
+            self._frames.last = k
+            verdict = "ok"
+        if verdict in ("stale", "jump"):
+            what = "jumps from" if verdict == "jump" else "is not after"
+            self._reject(
+                "features.header.stamp",
+                f"t = {k / NS:.3f} s {what} the last frame ({last / NS:.3f} s); zero twist",
+            )
+            self._publish(msg.header.stamp, None, f"features stamp {what} the last frame")
+            return
+        if verdict == "restart" and self.session is not None:
+            self.session.reset()  # time jumped and went on from there: the sim restarted
+            self.get_logger().info("features: time jumped; the run restarts")
+        if len(msg.point_status) not in (0, len(msg.ids)):
+            self._reject(
+                "features.point_status",
+                f"{len(msg.ids)} ids but {len(msg.point_status)} point_status: the message "
+                "status stands for every point",
+            )
         if self.p["teach_first_frame"] and self.session is not None and not self.session.goal:
             ok, why = self._teach()
             if not ok:
@@ -268,13 +390,6 @@ class ServoNode(Node):
             self._publish(msg.header.stamp, None, out_reason)
             return
         n = len(msg.ids)
-        if len(msg.u) != n or len(msg.v) != n:
-            self.get_logger().warn(
-                f"features: {n} ids but {len(msg.u)} u and {len(msg.v)} v; ignored",
-                throttle_duration_sec=1.0,
-            )
-            self._publish(msg.header.stamp, None, "malformed features")
-            return
         ok = (
             np.asarray(msg.point_status, int) == ImageFeatures.TRACKING
             if len(msg.point_status) == n
@@ -283,6 +398,7 @@ class ServoNode(Node):
         if msg.status == ImageFeatures.ERROR:
             ok[:] = False
         px = np.column_stack([np.asarray(msg.u, float), np.asarray(msg.v, float)]).reshape(-1, 2)
+        self._check_pixels(px, ok)
         out = self.session.step(
             k / NS,
             list(msg.ids),
@@ -294,6 +410,24 @@ class ServoNode(Node):
         if not out.active:
             self.get_logger().warn(f"holding: {out.reason}", throttle_duration_sec=2.0)
         self._publish(msg.header.stamp, out, out.reason)
+
+    def _check_pixels(self, px: np.ndarray, ok: np.ndarray) -> None:
+        """A TRACKING point whose pixel is not finite or not in the image is taken as LOST."""
+        with np.errstate(invalid="ignore"):
+            bad = ~np.isfinite(px)
+            if self._size is not None:
+                w, h = self._size
+                lo, hi = -0.5 - PIXEL_SLACK, np.array([w, h]) - 0.5 + PIXEL_SLACK
+                bad |= (px < lo) | (px > hi)
+        for j, name in enumerate("uv"):
+            hit = ok & bad[:, j]
+            if hit.any():
+                self._reject(
+                    f"features.{name}",
+                    f"tracked points with {name} {px[hit, j].tolist()} (not in the "
+                    f"{self._size or 'unknown'} image): taken as LOST",
+                )
+        ok &= ~bad.any(axis=1)
 
     def _publish(self, stamp, out, reason: str) -> None:
         header = Header(stamp=stamp, frame_id=self.p["frame_id"])

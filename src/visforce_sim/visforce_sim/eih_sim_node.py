@@ -19,6 +19,14 @@ velocity and acceleration limits and stops at the joint ranges (the core's ``ste
 command -- a rejected command, or no answer in time -- is zero velocity, reached within the
 acceleration limits: the watchdog's damping is zero and its values are velocities.
 
+Bad commands (each logged, at most once a second per field, and counted in ``self.rejected``
+by ``"<topic>.<field>"``; the watchdog's ``rejected_commands`` counts the first two):
+  joint_velocity_cmd.name      not the six joints in order: the safe command (zero velocity)
+  joint_velocity_cmd.velocity  not six finite values: the safe command; finite values beyond
+                               the velocity limits are saturated by the drive (not rejected)
+  joint_velocity_cmd.header.stamp  lockstep: a command answering no state the sim waits for
+                               (an old state, a repeat, a future one): ignored
+
 Start pose (``start_from``): ``pose_error`` puts the camera at ``initial_pose_error`` = [x (m),
 u phi (rad)] from the goal (the paper's e_p, eq. 11: the current camera's pose in the goal
 frame), solved by inverse kinematics on the goal configuration's branch; ``q`` starts at
@@ -46,11 +54,12 @@ from visforce_sim.eyeinhand import (
     rotvec_from_matrix,
 )
 from visforce_sim.render_process import ProcessRenderer
-from visforce_sim.sim_node import COMMON_PARAMS, SimNode
+from visforce_sim.sim_node import COMMON_PARAMS, NS_PER_STEP, RESYNC_WINDOW_NS, SimNode
 from visforce_sim.watchdog import Watchdog, WatchdogConfig
 from visforce_tools.fastmsg import builder
 from visforce_tools.node_main import run_node
 from visforce_tools.params import P
+from visforce_tools.rejects import Rejections
 
 #: the paper's section-6 start (Gans et al., SIPVS, section 6): [-250, -200, -100] mm and
 #: u phi = [0.5749, 0.0859, 1.0954] rad
@@ -129,6 +138,38 @@ class EyeInHandSimNode(SimNode):
 
     PARAMS = PARAMS
     NODE_NAME = "sim"
+
+    def __init__(self, **kwargs: Any) -> None:
+        self.rejected = Rejections()  # rejected commands by "<topic>.<field>"
+        super().__init__(**kwargs)
+
+    def _reject(self, key: str, why: str) -> None:
+        """Count a rejected input under ``key`` ("<topic>.<field>") and log why (throttled
+        per key: :class:`visforce_tools.rejects.Rejections`)."""
+        self.rejected.reject(self.get_logger(), key, why)
+
+    def _on_command(self, msg: JointVelocityCommand) -> None:
+        if self.lockstep:
+            st = msg.header.stamp
+            ns = st.sec * 1_000_000_000 + st.nanosec
+            age_ns = self._k * NS_PER_STEP - ns
+            current = (st.sec, st.nanosec) == self._state_stamp and not self._answered
+            if not (current or (self._degraded and 0 < age_ns <= RESYNC_WINDOW_NS)):
+                self._reject(
+                    "joint_velocity_cmd.header.stamp",
+                    f"t = {ns / 1e9:.3f} s answers no state waiting (the sim is at "
+                    f"t = {self._k * NS_PER_STEP / 1e9:.3f} s); ignored",
+                )
+        super()._on_command(msg)
+
+    def _log_rejected(self) -> None:
+        reason = self.watchdog.reason
+        field = reason.split(":", 1)[0].split("[", 1)[0].strip() or "velocity"
+        self._reject(
+            f"joint_velocity_cmd.{field}",
+            f"{reason}; applying the safe command (zero velocity); "
+            f"{self.watchdog.rejected} rejected so far",
+        )
 
     def _describe(self) -> str:
         e = self._start_error

@@ -17,6 +17,16 @@ Publishes:
   ~/debug_image        sensor_msgs/Image (rgb8), only with ``debug_image: true``: the frame
                        with every tracked point and its id drawn (cyan: set by a detection on
                        this frame, green: tracked by LK)
+Bad input (each rejection is logged, at most once a second per field, and counted in
+``self.rejected`` by ``"<topic>.<field>"``):
+  camera/image_raw     an encoding other than rgb8/bgr8/mono8 (``.encoding``), an empty size
+                       or one other than camera_info's (``.width``), a step below width x
+                       channels (``.step``), data not step x height bytes (``.data``): the
+                       frame is published as ERROR with the reason, and the tracking state
+                       is kept for the next good frame. The stamp is passed on as it is (the
+                       servo judges it).
+  camera/camera_info   a width or height of 0 with the other not, or either above
+                       ``MAX_SIDE_PX`` (``.width``): ignored (the last size stays).
 Every setting of the core is a parameter, tunable live (``visforce param set /point_tracker
 fb_max_px 0.8``); changing ``marker_ids`` or ``dictionary`` restarts the tracking.
 """
@@ -33,6 +43,7 @@ from sensor_msgs.msg import CameraInfo, Image
 from visforce_msgs.msg import ImageFeatures
 from visforce_tools.node_main import run_node
 from visforce_tools.params import P, declare
+from visforce_tools.rejects import Rejections
 from visforce_tools.rt import set_fifo_priority
 from visforce_vision.marker_tracker import as_rgb
 from visforce_vision.point_tracker import (
@@ -120,6 +131,18 @@ PARAMS = [
     ),
 ]
 CONFIG_KEYS = set(PointTrackerConfig.__dataclass_fields__)
+MAX_SIDE_PX = 65535  # a camera_info side above this is not a camera's
+#: the field an ERROR reason of the core names (its prefix) -> the Image field it counts under
+REASON_FIELDS = {
+    "encoding": "encoding",
+    "width/height": "width",
+    "size": "width",
+    "step": "step",
+    "data": "data",
+    "dtype": "encoding",
+    "shape": "width",
+    "opencv": "data",
+}
 
 
 def _config_values(values: dict[str, Any]) -> dict[str, Any]:
@@ -145,9 +168,13 @@ class PointTrackerNode(Node):
         self.create_subscription(CameraInfo, "camera/camera_info", self._on_info, qos)
         self.expected_size: tuple[int, int] | None = None
         self.frames = 0
+        self.rejected = Rejections()  # rejected inputs by "<topic>.<field>"
         problem = set_fifo_priority(int(self.p["sched_priority"]))
         if problem:
             self.get_logger().warn(f"sched_priority: {problem}")
+        self.get_logger().info(
+            f"point tracker ready: markers {list(self.p['marker_ids'])} ({self.p['dictionary']})"
+        )
 
     def _on_change(self, changed: dict[str, Any]) -> str | None:
         cfg = _config_values(changed)
@@ -158,14 +185,29 @@ class PointTrackerNode(Node):
                 return str(exc)
         return None
 
+    def _reject(self, key: str, why: str) -> None:
+        """Count a rejected input under ``key`` ("<topic>.<field>") and log why (throttled
+        per key: :class:`visforce_tools.rejects.Rejections`)."""
+        self.rejected.reject(self.get_logger(), key, why)
+
     def _on_info(self, msg: CameraInfo) -> None:
         size = (int(msg.width), int(msg.height))
+        if (size[0] > 0) != (size[1] > 0) or max(size) > MAX_SIDE_PX:
+            self._reject(
+                "camera/camera_info.width",
+                f"{size[0]}x{size[1]} is not a camera's image size; ignored",
+            )
+            return
         self.expected_size = size if size[0] > 0 and size[1] > 0 else None
 
     def _on_image(self, img: Image) -> None:
-        tr = self.tracker.track_buffer(
-            img.data, img.width, img.height, img.step, img.encoding, self.expected_size
-        )
+        try:
+            tr = self.tracker.track_buffer(
+                img.data, img.width, img.height, img.step, img.encoding, self.expected_size
+            )
+        except Exception as exc:  # never expected (the core returns ERROR); never a crash
+            self.tracker.reset()
+            tr = PointTrack(ERROR, reason=f"data: {type(exc).__name__}: {exc}")
         self.frames += 1
         out = ImageFeatures()
         out.header.stamp.sec = img.header.stamp.sec
@@ -179,9 +221,8 @@ class PointTrackerNode(Node):
             out.v = tr.v.tolist()
             out.point_status = tr.point_status.tolist()
         else:
-            self.get_logger().warn(
-                f"camera/image_raw frame rejected: {tr.reason}", throttle_duration_sec=2.0
-            )
+            field = REASON_FIELDS.get(tr.reason.split(":", 1)[0].strip(), "data")
+            self._reject(f"camera/image_raw.{field}", f"frame published as ERROR: {tr.reason}")
         self.pub.publish(out)
         if self.p["debug_image"] and tr.status != ERROR:
             self.pub_debug.publish(self._debug(img, tr))
