@@ -1,10 +1,10 @@
 """Run a launch file until its sim has run its sim time, for the demos (``make demo``,
 ``make demo-sipvs``).
 
-``run_launch`` starts ``visforce launch FILE name:=value ...`` in a process group of its own, copies
-every output line to a log file, shows a progress line from the sim's ``t = ...`` lines, and
-stops the graph (SIGINT to its process group) once the sim logs that ``max_duration_s`` was
-reached, or when the graph ends or ``timeout_s`` of wall time passes.
+``run_launch`` starts ``visforce launch FILE name:=value ...`` in a process group of its
+own, copies every output line to a log file, shows a progress line from the sim's ``t = ...``
+lines, and stops the graph (SIGINT to its process group) once the sim logs that
+``max_duration_s`` was reached, or when the graph ends or ``timeout_s`` of wall time passes.
 """
 
 from __future__ import annotations
