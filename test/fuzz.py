@@ -23,20 +23,9 @@ from typing import Any
 
 import numpy as np
 from hypothesis import strategies as st
+from msg_samples import INT_RANGES as _SAMPLE_RANGES  # test/ is on sys.path
 
-INT_RANGES = {
-    "uint8": (0, 255),
-    "char": (0, 255),
-    "byte": (0, 255),
-    "octet": (0, 255),
-    "int8": (-128, 127),
-    "uint16": (0, 2**16 - 1),
-    "int16": (-(2**15), 2**15 - 1),
-    "uint32": (0, 2**32 - 1),
-    "int32": (-(2**31), 2**31 - 1),
-    "uint64": (0, 2**64 - 1),
-    "int64": (-(2**63), 2**63 - 1),
-}
+INT_RANGES = {**_SAMPLE_RANGES, "byte": (0, 255), "octet": (0, 255)}
 NP_DTYPES = {
     "float": np.float32,
     "double": np.float64,
