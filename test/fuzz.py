@@ -18,10 +18,12 @@ the building blocks for hand-written cases.
 from __future__ import annotations
 
 import importlib
+import math
 from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
+from hypothesis import HealthCheck, settings
 from hypothesis import strategies as st
 from msg_samples import INT_RANGES as _SAMPLE_RANGES  # test/ is on sys.path
 
@@ -33,6 +35,28 @@ NP_DTYPES = {
     **{k: getattr(np, k) for k in INT_RANGES if k not in ("char", "byte", "octet")},
 }
 MAX_LEN = 40  # longest sequence drawn (long enough to be "too many" for every topic here)
+NS = 1_000_000_000
+#: the fault suites' Hypothesis settings: the same examples every run, one node per test
+FUZZ = settings(
+    max_examples=20,
+    deadline=None,
+    database=None,
+    derandomize=True,
+    suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow],
+)
+
+
+def stamp_ns(msg: Any) -> int:
+    """[ns] a stamped message's header stamp."""
+    return msg.header.stamp.sec * NS + msg.header.stamp.nanosec
+
+
+def set_stamp(msg: Any, ns: int) -> None:
+    msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(int(ns), NS)
+
+
+def finite(xs) -> bool:
+    return all(math.isfinite(x) for x in xs)
 
 
 def bad_floats(width: int = 64) -> st.SearchStrategy[float]:

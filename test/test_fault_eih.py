@@ -8,13 +8,15 @@ a fresh node (or the offline core) gives for the same good input."""
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 import pytest
+from fuzz import FUZZ as FUZZ_BASE
 from fuzz import bad_floats, messages
+from fuzz import finite as _finite
+from fuzz import set_stamp as _stamp
+from fuzz import stamp_ns as _ns
 from geometry_msgs.msg import Twist, TwistStamped
-from hypothesis import HealthCheck, given, settings
+from hypothesis import given, settings
 from hypothesis import strategies as st
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import CameraInfo, Image, JointState
@@ -24,27 +26,9 @@ from visforce_tools.testing import wait_for
 
 NS = 1_000_000_000
 MS = 1_000_000
-FUZZ = settings(
-    max_examples=30,
-    deadline=None,
-    database=None,
-    derandomize=True,  # the same examples every run
-    suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow],
-)
+FUZZ = settings(FUZZ_BASE, max_examples=30)
 BURST = 300
 pytestmark = pytest.mark.filterwarnings("ignore::hypothesis.errors.NonInteractiveExampleWarning")
-
-
-def _ns(msg) -> int:
-    return msg.header.stamp.sec * NS + msg.header.stamp.nanosec
-
-
-def _stamp(msg, ns: int) -> None:
-    msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(int(ns), NS)
-
-
-def _finite(xs) -> bool:
-    return all(math.isfinite(x) for x in xs)
 
 
 def _vec(msg: TwistStamped) -> np.ndarray:

@@ -25,9 +25,13 @@ import time
 
 import numpy as np
 import pytest
+from fuzz import FUZZ as FUZZ_BASE
 from fuzz import bad_floats, messages
+from fuzz import finite as _finite
+from fuzz import set_stamp as _stamp
+from fuzz import stamp_ns as _ns
 from geometry_msgs.msg import WrenchStamped
-from hypothesis import HealthCheck, given, settings
+from hypothesis import given, settings
 from hypothesis import strategies as st
 from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile, ReliabilityPolicy
@@ -44,13 +48,7 @@ from visforce_tools.testing import Collector, wait_for
 NS = 1_000_000_000
 MS = 1_000_000
 RELIABLE = QoSProfile(depth=5000, reliability=ReliabilityPolicy.RELIABLE)
-FUZZ = settings(
-    max_examples=20,
-    deadline=None,
-    database=None,
-    derandomize=True,  # the same examples every run
-    suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow],
-)
+FUZZ = settings(FUZZ_BASE, max_examples=20)
 BURST = 300
 Q0 = [-2.0866, 2.3787]
 X0 = (230.0, 100.0)  # [px] the marker, and the desired point
@@ -62,18 +60,6 @@ def _no_discovery(monkeypatch: pytest.MonkeyPatch) -> None:
     """No DDS discovery (before ``ros`` creates its context): the node and the rig share the
     context's one participant and match without it; no other run's node can talk to them."""
     monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "OFF")
-
-
-def _ns(msg) -> int:
-    return msg.header.stamp.sec * NS + msg.header.stamp.nanosec
-
-
-def _stamp(msg, ns: int) -> None:
-    msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(int(ns), NS)
-
-
-def _finite(xs) -> bool:
-    return all(math.isfinite(x) for x in xs)
 
 
 def _time(ns: int):

@@ -512,7 +512,7 @@ class ControllerNode(Node):
                 vision_age_s=float(min(out.vision_age_s, 1e9)),
                 compute_time_s=time.perf_counter() - t0,
                 hold_reason=out.hold_reason,
-                rejected_inputs=sum(self.rejected.values()) + self.ctrl.rejected_desired,
+                rejected_inputs=self.rejected.total + self.ctrl.rejected_desired,
             )
         )
 

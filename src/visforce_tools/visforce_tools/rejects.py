@@ -22,6 +22,7 @@ class Rejections(Counter):
     def __init__(self, period_s: float = 1.0) -> None:
         super().__init__()
         self.period_s = period_s
+        self.total = 0  # every rejection so far (read at 1 kHz: no sum over the keys)
         self._logged: dict[str, float] = {}
 
     def copy(self) -> Counter:
@@ -31,6 +32,7 @@ class Rejections(Counter):
     def reject(self, logger: Any, key: str, why: str) -> None:
         """Count one rejected input under ``key`` and log ``why`` (throttled per key)."""
         self[key] += 1
+        self.total += 1
         now = time.monotonic()
         if now - self._logged.get(key, -math.inf) >= self.period_s:
             self._logged[key] = now
