@@ -44,20 +44,20 @@ CLOCK ?= lockstep
 .PHONY: demo compare reproduce-sipvs bench
 
 demo: bootstrap
-	@$(ENV) python -m visforce_control.demo --clock $(CLOCK)
+	@$(ENV) python -m visforce_bringup.demo --clock $(CLOCK)
 
 compare: bootstrap
-	@$(ENV) python -m visforce_control.compare --out runs/compare
+	@$(ENV) python -m visforce_bringup.compare --out runs/compare
 
 reproduce-sipvs: bootstrap
-	@$(ENV) python -m visforce_control.servo.reproduce --out runs/sipvs
+	@$(ENV) python -m visforce_bringup.sipvs_reproduce --out runs/sipvs
 
 bench: bootstrap
 	@$(ENV) visforce run visforce_sim sim_bench && visforce run visforce_vision tracker_bench \
-	  && visforce run visforce_control controller_bench && visforce run visforce_control servo_bench \
-	  && visforce run visforce_vision point_tracker_bench && visforce run visforce_control eih_bench \
-	  && visforce run visforce_tools ipc_bench && visforce run visforce_sim contact_check
+	  && visforce run visforce_bringup controller_bench && visforce run visforce_bringup servo_bench \
+	  && visforce run visforce_vision point_tracker_bench && visforce run visforce_bringup eih_bench \
+	  && visforce run visforce_runtime ipc_bench && visforce run visforce_sim contact_check
 
 .PHONY: demo-sipvs
 demo-sipvs: bootstrap
-	@$(ENV) python -m visforce_control.sipvs_demo --out runs
+	@$(ENV) python -m visforce_bringup.sipvs_demo --out runs

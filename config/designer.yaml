@@ -5,7 +5,7 @@
 designer:
   ros__parameters:
     # task_file: /path/to/task.yaml   # default (empty): the installed
-    #                                 # share/visforce_tools/config/tasks/paper_constrained.yaml
+    #                                 # share/visforce_bringup/config/tasks/paper_constrained.yaml
     task_file: ""          # read-only after start; a bad file is logged, the node stays IDLE
     autostart: true        # start the task as soon as its start point is known
     rate_hz: 250.0         # [Hz] wall-clock sample rate (not used with use_sim_time) [1, 10000];

@@ -1,4 +1,4 @@
-# Parameters of the demo talker (`visforce run visforce_tools talker`), a ros__parameters file
+# Parameters of the demo talker (`visforce run visforce_cli talker`), a ros__parameters file
 # for `--params-file` and for `param: [{from: ...}]` in config/launch/talker_listener.launch.yaml.
 # `/**` matches the node whatever name or namespace the launch file gives it.
 /**:

@@ -42,7 +42,7 @@ for pkgdir in src/*/; do
   pkg="$(basename "$pkgdir")"
   [ -f "$pkgdir/package.xml" ] || continue
   extra=()
-  [ "$pkg" = visforce_tools ] && extra=(config)   # top-level config/ installs with visforce_tools
+  [ "$pkg" = visforce_bringup ] && extra=(config)   # top-level config/ installs with visforce_bringup
   h="$(find "$pkgdir" "${extra[@]}" -type f ! -name '*.pyc' ! -path '*/__pycache__/*' ! -path '*.egg-info*' -print0 \
         | sort -z | xargs -0 sha256sum | sha256sum | cut -c1-16)"
   if [ -n "${FORCE_BUILD:-}" ] || [ ! -d "install/$pkg" ] || [ "$(cat "$STAMPS/$pkg" 2>/dev/null)" != "$h" ]; then
@@ -62,12 +62,12 @@ fi
 for f in "$STAMPS"/*.new; do [ -e "$f" ] && mv "$f" "${f%.new}"; done
 
 # ---- 4. the `visforce` command in the venv ------------------------------------------------
-if [ ! -x "$VENV/bin/visforce" ] || ! grep -q "$ROOT/scripts/env.sh" "$VENV/bin/visforce"; then
+if [ ! -x "$VENV/bin/visforce" ] || ! grep -q "visforce_cli.cli" "$VENV/bin/visforce"; then
   cat > "$VENV/bin/visforce" <<WRAP
 #!/usr/bin/env bash
 # visforce CLI: ROS 2-style run/launch/topic/param/bag tools for this workspace.
 [ -n "\${VISFORCE_ENV:-}" ] || . "$ROOT/scripts/env.sh"
-exec "$VENV/bin/python" -m visforce_tools.cli "\$@"
+exec "$VENV/bin/python" -m visforce_cli.cli "\$@"
 WRAP
   chmod +x "$VENV/bin/visforce"
 fi

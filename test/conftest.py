@@ -18,7 +18,7 @@ if "VISFORCE_ENV" not in os.environ:  # pragma: no cover - guidance for a bare `
 @pytest.fixture
 def domain_id(monkeypatch: pytest.MonkeyPatch) -> int:
     """A ROS_DOMAIN_ID private to this test (and this xdist worker)."""
-    from visforce_tools.testing import domain_id_for
+    from visforce_runtime.testing import domain_id_for
 
     did = domain_id_for()
     monkeypatch.setenv("ROS_DOMAIN_ID", str(did))
@@ -28,7 +28,7 @@ def domain_id(monkeypatch: pytest.MonkeyPatch) -> int:
 @pytest.fixture
 def ros(domain_id: int):
     """A RosTestEnv: private context + executor thread + child processes, torn down always."""
-    from visforce_tools.testing import ros_test_env
+    from visforce_runtime.testing import ros_test_env
 
     with ros_test_env(domain_id) as env:
         yield env

@@ -1,6 +1,6 @@
 # The paper-1 graph (Dean-Leon et al.): sim, tracker, designer, controller and recorder.
 #   visforce launch config/launch/paper_demo.launch.yaml bag:=runs/x/bag clock:=lockstep
-#   ros2 launch visforce_tools paper_demo.launch.yaml     (on a full ROS 2 install)
+#   ros2 launch visforce_bringup paper_demo.launch.yaml     (on a full ROS 2 install)
 # `make demo` runs it and then writes the figures and metrics.json from the bag.
 # Time: every message is stamped with sim time by the sim (or the designer, from /clock);
 # no control node needs rclpy's sim-time clock. The recorder takes its log times from /clock
@@ -14,9 +14,9 @@ launch:
 - arg: {name: theorem, default: "2", description: "1 or 2 (with LuGre compensation)"}
 - arg: {name: seed, default: "0", description: "sim noise seed"}
 - arg: {name: task, default: "", description: "task file (empty: the paper's task)"}
-- arg: {name: config, default: "$(find-pkg-share visforce_tools)/config", description: "parameter files"}
-- arg: {name: intra, default: "true", description: "with compose: messages between the components skip DDS (visforce_tools.intra)"}
-- arg: {name: compose, default: "true", description: "recorder, designer, controller and sim in one process (visforce_tools container)"}
+- arg: {name: config, default: "$(find-pkg-share visforce_bringup)/config", description: "parameter files"}
+- arg: {name: intra, default: "true", description: "with compose: messages between the components skip DDS (visforce_runtime.intra)"}
+- arg: {name: compose, default: "true", description: "recorder, designer, controller and sim in one process (visforce_runtime container)"}
 # the sim's first step waits for every subscriber of the topics published from that step on
 # (the recorder's above all); /clock only exists on the lockstep clock
 - let: {name: clock_wait, value: "/clock=2,", if: $(var sim_time)}
@@ -26,7 +26,7 @@ launch:
 # "Processes"). The tracker (and the sim's renderer) keep processes of their own.
 - node:
     if: $(var compose)
-    pkg: visforce_tools
+    pkg: visforce_runtime
     exec: container
     name: station
     output: screen
@@ -36,7 +36,7 @@ launch:
     - {from: $(var config)/sim.yaml}
     - name: components
       value:
-      - "visforce_tools::Recorder"
+      - "visforce_cli::Recorder"
       - "visforce_control::DesignerNode"
       - "visforce_control::ControllerNode"
       - "visforce_sim::SimNode"
@@ -65,11 +65,11 @@ launch:
     output: screen
     param:
     - {from: $(var config)/tracker.yaml}
-# compose:=false (`python -m visforce_control.demo --clock realtime --compose false`): one
+# compose:=false (`python -m visforce_bringup.demo --clock realtime --compose false`): one
 # process per node, each with its own SCHED_FIFO priority (sched_priority in config/).
 - node:
     unless: $(var compose)
-    pkg: visforce_tools
+    pkg: visforce_cli
     exec: recorder
     name: recorder
     output: screen

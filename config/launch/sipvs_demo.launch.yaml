@@ -2,7 +2,7 @@
 # the point tracker, the servo (one of four laws), the arm (twist -> joint velocities) and a
 # recorder.
 #   visforce launch config/launch/sipvs_demo.launch.yaml method:=sipvs goal:=runs/x/goal.yaml
-#   ros2 launch visforce_tools sipvs_demo.launch.yaml ...     (on a full ROS 2 install)
+#   ros2 launch visforce_bringup sipvs_demo.launch.yaml ...     (on a full ROS 2 install)
 # `make demo-sipvs` runs it for each law on both paper tasks and writes the figures and
 # metrics.json from the bags. Camera images are not recorded (27 MB per second of sim time);
 # the tracked features and the ground truth are.
@@ -20,7 +20,7 @@ launch:
 - arg: {name: start_from, default: pose_error, description: "pose_error or q"}
 - arg: {name: joint_limit_policy, default: stop, description: "the arm at a joint limit: stop (halt, as the TX90 faults) or freeze (hold that joint, servo on)"}
 - arg: {name: pose_error, default: "[-0.25, -0.2, -0.1, 0.5749, 0.0859, 1.0954]", description: "start pose in the goal frame [x (m), u phi (rad)]"}
-- arg: {name: config, default: "$(find-pkg-share visforce_tools)/config", description: "parameter files"}
+- arg: {name: config, default: "$(find-pkg-share visforce_bringup)/config", description: "parameter files"}
 - arg: {name: intra, default: "true", description: "messages between the components skip DDS"}
 # the sim's first step waits for every subscriber of the topics published from that step on
 # (the recorder's above all); the recorder takes /clock on the lockstep clock
@@ -33,7 +33,7 @@ launch:
 # inside it (docs/ARCHITECTURE.md, "Processes"); the tracker and the renderer have their own
 - node:
     if: $(var record)
-    pkg: visforce_tools
+    pkg: visforce_runtime
     exec: container
     name: station
     output: screen
@@ -43,7 +43,7 @@ launch:
     - {from: $(var config)/servo.yaml}
     - name: components
       value:
-      - "visforce_tools::Recorder"
+      - "visforce_cli::Recorder"
       - "visforce_control::ServoNode"
       - "visforce_control::ArmNode"
       - "visforce_sim::EyeInHandSimNode"
@@ -69,7 +69,7 @@ launch:
     - {name: sim.lockstep.wait_for_topics, value: "$(var clock_wait)$(var rec_wait)"}
 - node:
     unless: $(var record)
-    pkg: visforce_tools
+    pkg: visforce_runtime
     exec: container
     name: station
     output: screen

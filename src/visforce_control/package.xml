@@ -12,6 +12,11 @@
   <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>geometry_msgs</exec_depend>
   <exec_depend>visforce_msgs</exec_depend>
+  <exec_depend>rosgraph_msgs</exec_depend>
+  <exec_depend>std_srvs</exec_depend>
+  <exec_depend>ament_index_python</exec_depend>
+  <exec_depend>visforce_runtime</exec_depend>
+  <exec_depend>visforce_models</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
 

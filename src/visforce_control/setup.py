@@ -39,12 +39,6 @@ setup(
             "controller = visforce_control.controller_node:main",
             "servo = visforce_control.servo_node:main",
             "arm = visforce_control.arm_node:main",
-            "demo_sipvs = visforce_control.sipvs_demo:main",
-            "compare = visforce_control.compare:main",
-            "demo = visforce_control.demo:main",
-            "controller_bench = visforce_control.bench:main",
-            "servo_bench = visforce_control.servo.bench:main",
-            "eih_bench = visforce_control.eih_bench:main",
         ],
     },
 )

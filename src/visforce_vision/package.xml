@@ -11,6 +11,7 @@
   <exec_depend>std_msgs</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>visforce_msgs</exec_depend>
+  <exec_depend>visforce_runtime</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
 

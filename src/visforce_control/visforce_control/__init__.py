@@ -1,6 +1,6 @@
 """Adaptive visual position/force control, trajectory designer, visual-servo library."""
 
-# Nodes the component container (``visforce_tools container``) can create: class -> (module,
+# Nodes the component container (``visforce_runtime container``) can create: class -> (module,
 # node name).
 COMPONENTS = {
     "DesignerNode": ("visforce_control.designer_node", "designer"),

@@ -76,10 +76,10 @@ from std_srvs.srv import Trigger
 
 from visforce_control.arm import JointMapper, MapperConfig, StampGuard
 from visforce_msgs.msg import JointVelocityCommand
-from visforce_tools.lockstep import FrameGate
-from visforce_tools.node_main import run_node
-from visforce_tools.params import P, declare
-from visforce_tools.rejects import Rejections
+from visforce_runtime.lockstep import FrameGate
+from visforce_runtime.node_main import run_node
+from visforce_runtime.params import P, declare
+from visforce_runtime.rejects import Rejections
 
 NS = 1_000_000_000
 JOINTS = [f"joint_{i}" for i in range(1, 7)]
@@ -223,7 +223,7 @@ class ArmNode(Node):
     # ---- inputs ------------------------------------------------------------------------
     def _reject(self, key: str, why: str) -> None:
         """Count a rejected input under ``key`` ("<topic>.<field>") and log why (throttled
-        per key: :class:`visforce_tools.rejects.Rejections`)."""
+        per key: :class:`visforce_runtime.rejects.Rejections`)."""
         self.rejected.reject(self.get_logger(), key, why)
 
     def _frame_stamp_bad(self, k: int) -> str:

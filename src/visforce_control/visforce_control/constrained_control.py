@@ -94,11 +94,11 @@ from dataclasses import dataclass, field, fields
 
 import numpy as np
 
-from visforce_control.planar import ArmCameraModel
 from visforce_control.regressor import BaseRegressor
 from visforce_control.trajectory import PHASE_APPROACH as TRAJECTORY_APPROACH
 from visforce_control.trajectory import PHASE_CONSTRAINED as TRAJECTORY_CONSTRAINED
-from visforce_sim.sensors import Butterworth2
+from visforce_models.filters import Butterworth2
+from visforce_models.planar import ArmCameraModel
 
 PHASE_INIT, PHASE_FREE, PHASE_CONTACT, PHASE_CONSTRAINED, PHASE_HOLD, PHASE_STOP = range(6)
 PHASE_NAMES = ("INIT", "FREE", "CONTACT", "CONSTRAINED", "HOLD", "STOP")

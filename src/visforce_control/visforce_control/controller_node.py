@@ -55,11 +55,11 @@ from visforce_msgs.msg import (
     VisualForceControllerState,
     VisualForceTrajectory,
 )
-from visforce_tools.fastmsg import builder
-from visforce_tools.node_main import run_node
-from visforce_tools.params import P, declare
-from visforce_tools.rejects import Rejections
-from visforce_tools.rt import set_fifo_priority
+from visforce_runtime.fastmsg import builder
+from visforce_runtime.node_main import run_node
+from visforce_runtime.params import P, declare
+from visforce_runtime.rejects import Rejections
+from visforce_runtime.rt import set_fifo_priority
 
 _header = builder(Header)
 _command, _state = builder(JointEffortCommand), builder(VisualForceControllerState)
@@ -252,7 +252,7 @@ class ControllerNode(Node):
 
     def _reject(self, field: str, what: str) -> None:
         """Count a rejected input under ``field`` ("<topic>.<field>") and log why (throttled
-        per key: :class:`visforce_tools.rejects.Rejections`)."""
+        per key: :class:`visforce_runtime.rejects.Rejections`)."""
         self.rejected.reject(self.get_logger(), field, what)
 
     def _on_traj(self, msg: VisualForceTrajectory) -> None:
@@ -477,7 +477,7 @@ class ControllerNode(Node):
             if out.hold_reason:
                 self.get_logger().warn(f"holding: {out.hold_reason}", throttle_duration_sec=1.0)
         # new messages per publish (in a container with intra-process delivery the subscribers
-        # get the very objects), built by visforce_tools.fastmsg: the state message took
+        # get the very objects), built by visforce_runtime.fastmsg: the state message took
         # ~15 us through its constructor and setters; the core's arrays are new every step
         self.pub_cmd.publish(
             _command(header=_header(stamp=js.header.stamp), name=self._joint_names,

@@ -46,7 +46,7 @@ start; ``frame_id`` applies live to the next sample; ``limits.*`` (l1, l2, reach
 minimum |sin q2|, force_max_N) apply live to the next task loaded.
 
 At start the node loads ``task_file`` (empty = the installed
-share/visforce_tools/config/tasks/paper_constrained.yaml) and, with ``autostart``, starts it.
+share/visforce_bringup/config/tasks/paper_constrained.yaml) and, with ``autostart``, starts it.
 A missing or malformed file is logged with the file and the field; the node stays IDLE and
 keeps running (a task can still be loaded through the service).
 """
@@ -64,10 +64,10 @@ from std_msgs.msg import Bool, Header
 from visforce_control.trajectory import Limits, Sample, Task, TaskError, Trajectory, idle_sample
 from visforce_msgs.msg import ImageFeatures, VisualForceControllerState, VisualForceTrajectory
 from visforce_msgs.srv import LoadTask
-from visforce_tools.fastmsg import builder
-from visforce_tools.node_main import run_node
-from visforce_tools.params import P, declare
-from visforce_tools.rejects import Rejections
+from visforce_runtime.fastmsg import builder
+from visforce_runtime.node_main import run_node
+from visforce_runtime.params import P, declare
+from visforce_runtime.rejects import Rejections
 
 PHASE_HOLD = VisualForceControllerState.PHASE_HOLD
 _ZERO2 = (0.0, 0.0)
@@ -75,12 +75,13 @@ _header, _trajectory = builder(Header), builder(VisualForceTrajectory)
 
 
 def default_task_file() -> str:
-    """The installed paper task, or "" if visforce_tools is not in the ament index."""
-    from visforce_tools.ament import AmentError, get_package_share_directory
+    """The paper task installed with ``visforce_bringup``, or "" if that package is not in the
+    ament index (a station without it gives ``task_file``)."""
+    from ament_index_python.packages import PackageNotFoundError, get_package_share_directory
 
     try:
-        share = get_package_share_directory("visforce_tools")
-    except AmentError:
+        share = get_package_share_directory("visforce_bringup")
+    except (PackageNotFoundError, ValueError):
         return ""
     return os.path.join(share, "config", "tasks", "paper_constrained.yaml")
 
@@ -339,7 +340,7 @@ class DesignerNode(Node):
     # -- inputs ------------------------------------------------------------------------------
     def _reject(self, field: str, what: str) -> None:
         """Count a rejected input under ``field`` ("<topic>.<field>") and log why (throttled
-        per key: :class:`visforce_tools.rejects.Rejections`)."""
+        per key: :class:`visforce_runtime.rejects.Rejections`)."""
         self.rejected.reject(self.get_logger(), field, what)
 
     def _on_features(self, msg: ImageFeatures) -> None:
@@ -416,7 +417,7 @@ class DesignerNode(Node):
                 sample = sample._replace(x_sd_dot=_ZERO2, x_sd_ddot=_ZERO2, lambda_d_dot=0.0)
             self._log_progress(traj, sample)
         self.last_sample = sample
-        self.pub.publish(  # a new message per publish (visforce_tools.intra), built fast
+        self.pub.publish(  # a new message per publish (visforce_runtime.intra), built fast
             _trajectory(
                 header=_header(stamp=stamp, frame_id=str(self.p["frame_id"])),
                 phase=sample.phase,

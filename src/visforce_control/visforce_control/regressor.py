@@ -29,7 +29,8 @@ acceleration and a symmetric form needs only the difference,
     y_r = [W(q, q_dot + q_dot_r, 4 q_ddot_r) - W(q, q_dot - q_dot_r, 0)] / 4 + W(q, 0, 0),
 
 and skips W(q, 0, 0) when gravity has no torque on the arm (horizontal, as here): two
-evaluations into preallocated buffers (``test/test_regressor.py`` checks the two agree).
+evaluations into preallocated buffers (``test/visforce_control/test_regressor.py`` checks the
+two agree).
 Nothing here imports rclpy.
 """
 
@@ -45,7 +46,7 @@ class BaseRegressor:
         import pinocchio as pin
         from scipy.linalg import qr
 
-        from visforce_sim.model import build_pinocchio_model
+        from visforce_models.model import build_pinocchio_model
 
         self._pin = pin
         self.model = build_pinocchio_model()

@@ -75,9 +75,9 @@ from std_srvs.srv import Trigger
 from visforce_control.arm import StampGuard
 from visforce_control.servo.session import IBVS_DEPTHS, METHODS, ServoConfig, ServoSession
 from visforce_msgs.msg import EyeInHandGroundTruth, ImageFeatures, VisualServoState
-from visforce_tools.node_main import run_node
-from visforce_tools.params import P, declare
-from visforce_tools.rejects import Rejections
+from visforce_runtime.node_main import run_node
+from visforce_runtime.params import P, declare
+from visforce_runtime.rejects import Rejections
 
 NS = 1_000_000_000
 TWIST_HISTORY = 2000  # [states] of measured twists kept (2 s at 1 kHz)
@@ -244,7 +244,7 @@ class ServoNode(Node):
     # ---- inputs ------------------------------------------------------------------------
     def _reject(self, key: str, why: str) -> None:
         """Count a rejected input under ``key`` ("<topic>.<field>") and log why (throttled
-        per key: :class:`visforce_tools.rejects.Rejections`)."""
+        per key: :class:`visforce_runtime.rejects.Rejections`)."""
         self.rejected.reject(self.get_logger(), key, why)
 
     def _on_info(self, msg: CameraInfo) -> None:

@@ -49,7 +49,7 @@ from typing import Any, NamedTuple
 import numpy as np
 import yaml
 
-from visforce_sim.camera import CameraParams, unproject
+from visforce_models.camera import CameraParams, unproject
 
 # Phases, identical to visforce_msgs/VisualForceTrajectory's PHASE_* constants.
 PHASE_IDLE = 0

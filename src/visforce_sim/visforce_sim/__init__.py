@@ -1,7 +1,7 @@
 """MuJoCo stations: the constrained robot (arm, wall, JR3, camera, LuGre) and the eye-in-hand
 TX90 (wrist camera over a planar ArUco target)."""
 
-# Nodes the component container (``visforce_tools container``) can create: class -> (module,
+# Nodes the component container (``visforce_runtime container``) can create: class -> (module,
 # node name).
 COMPONENTS = {
     "SimNode": ("visforce_sim.sim_node", "sim"),

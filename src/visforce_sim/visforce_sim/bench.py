@@ -21,7 +21,12 @@ import sys
 import time
 from pathlib import Path
 
-from visforce_tools.ament import find_executable
+from ament_index_python.packages import get_package_prefix
+
+
+def find_executable(package: str, executable: str) -> str:
+    """``<prefix>/lib/<package>/<executable>`` of an installed console script."""
+    return os.path.join(get_package_prefix(package), "lib", package, executable)
 
 
 def _env(domain: int) -> dict[str, str]:

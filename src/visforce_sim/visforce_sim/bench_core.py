@@ -10,8 +10,9 @@ import time
 
 import numpy as np
 
+from visforce_models.model import ik as _ik
+
 from .camera import CameraRenderer
-from .model import ik as _ik
 from .station import Station, StationConfig
 
 

@@ -26,7 +26,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from visforce_sim.model import ik
+from visforce_models.model import ik
 from visforce_sim.station import Station, StationConfig
 
 SETTLE_S = 0.5  # push only, before the slide starts

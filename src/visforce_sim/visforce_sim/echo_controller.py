@@ -15,8 +15,8 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 
 from visforce_msgs.msg import JointEffortCommand
-from visforce_tools.node_main import run_node
-from visforce_tools.params import P, declare
+from visforce_runtime.node_main import run_node
+from visforce_runtime.params import P, declare
 
 PARAMS = [
     P("effort", [0.0, 0.0], "constant joint torque [N*m]", -10.0, 10.0, length=2),
@@ -33,7 +33,7 @@ class EchoController(Node):
         self.create_subscription(JointState, "joint_states", self._on_state, qos)
 
     def _on_state(self, js: JointState) -> None:
-        cmd = JointEffortCommand()  # a new one per publish (visforce_tools.intra)
+        cmd = JointEffortCommand()  # a new one per publish (visforce_runtime.intra)
         cmd.header.stamp = js.header.stamp
         cmd.name = list(js.name)
         d = self.p["damping"]

@@ -46,6 +46,10 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Header
 
 from visforce_msgs.msg import EyeInHandGroundTruth, JointVelocityCommand
+from visforce_runtime.fastmsg import builder
+from visforce_runtime.node_main import run_node
+from visforce_runtime.params import P
+from visforce_runtime.rejects import Rejections
 from visforce_sim.eyeinhand import (
     EyeInHandConfig,
     EyeInHandStation,
@@ -56,10 +60,6 @@ from visforce_sim.eyeinhand import (
 from visforce_sim.render_process import ProcessRenderer
 from visforce_sim.sim_node import COMMON_PARAMS, NS_PER_STEP, RESYNC_WINDOW_NS, SimNode
 from visforce_sim.watchdog import Watchdog, WatchdogConfig
-from visforce_tools.fastmsg import builder
-from visforce_tools.node_main import run_node
-from visforce_tools.params import P
-from visforce_tools.rejects import Rejections
 
 #: the paper's section-6 start (Gans et al., SIPVS, section 6): [-250, -200, -100] mm and
 #: u phi = [0.5749, 0.0859, 1.0954] rad
@@ -145,7 +145,7 @@ class EyeInHandSimNode(SimNode):
 
     def _reject(self, key: str, why: str) -> None:
         """Count a rejected input under ``key`` ("<topic>.<field>") and log why (throttled
-        per key: :class:`visforce_tools.rejects.Rejections`)."""
+        per key: :class:`visforce_runtime.rejects.Rejections`)."""
         self.rejected.reject(self.get_logger(), key, why)
 
     def _on_command(self, msg: JointVelocityCommand) -> None:

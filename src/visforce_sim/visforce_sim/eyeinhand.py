@@ -80,8 +80,9 @@ from typing import Any
 import mujoco
 import numpy as np
 
+from visforce_models.model import model_path
+
 from .camera import camera_info_fields
-from .model import model_path
 from .station import _coerce, _nest, config_to_dict
 
 __all__ = [

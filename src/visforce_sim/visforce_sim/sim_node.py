@@ -47,13 +47,13 @@ from std_msgs.msg import Header
 from std_srvs.srv import Trigger
 
 from visforce_msgs.msg import ConstrainedGroundTruth, JointEffortCommand
+from visforce_runtime.fastmsg import builder
+from visforce_runtime.node_main import executor_alive, run_node, spin, spin_for
+from visforce_runtime.params import P, declare
+from visforce_runtime.rt import set_fifo_priority
 from visforce_sim.render_process import SLOTS, ProcessRenderer, RenderJob
 from visforce_sim.station import Station, StationConfig
 from visforce_sim.watchdog import Watchdog, WatchdogConfig
-from visforce_tools.fastmsg import builder
-from visforce_tools.node_main import executor_alive, run_node, spin, spin_for
-from visforce_tools.params import P, declare
-from visforce_tools.rt import set_fifo_priority
 
 NS_PER_STEP = 1_000_000  # 1 ms physics / control period
 DT = 1e-3
@@ -170,7 +170,7 @@ PARAMS = [
 RESTART_ONLY = {"clock_mode", "camera.enabled"}
 
 
-# the messages of every step, built by visforce_tools.fastmsg (a tenth of the constructors' cost)
+# the messages of every step, built by visforce_runtime.fastmsg (a tenth of the constructors' cost)
 _time, _header, _clock = builder(Time), builder(Header), builder(Clock)
 _vector3, _wrench, _wrench_stamped = builder(Vector3), builder(Wrench), builder(WrenchStamped)
 _point, _joint_state, _ground_truth = (
@@ -215,7 +215,7 @@ class SimNode(Node):
         self.create_service(Trigger, "sim/reset", self._on_reset)
 
         # a new message per publish: inside a container with intra-process delivery
-        # (visforce_tools.intra) the subscribers get the very object
+        # (visforce_runtime.intra) the subscribers get the very object
         self._joint_names = list(self.station.joint_names)
 
         self._renderer: ProcessRenderer | None = None

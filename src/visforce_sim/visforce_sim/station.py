@@ -54,9 +54,18 @@ from typing import Any
 import mujoco
 import numpy as np
 
-from .camera import CameraModel, CameraParams, CameraRenderer
+from visforce_models.camera import CameraParams
+from visforce_models.model import (
+    BASE_BODY,
+    JOINT_NAMES,
+    JR3_SITE,
+    MARKER_SITE,
+    TIP_SITE,
+    model_path,
+)
+
+from .camera import CameraModel, CameraRenderer
 from .lugre import LuGre, LuGreParams
-from .model import BASE_BODY, JOINT_NAMES, JR3_SITE, MARKER_SITE, TIP_SITE, model_path
 from .sensors import JR3, Encoders, JR3Params
 
 __all__ = [

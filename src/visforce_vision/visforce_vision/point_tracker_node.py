@@ -41,10 +41,10 @@ from rclpy.qos import QoSProfile
 from sensor_msgs.msg import CameraInfo, Image
 
 from visforce_msgs.msg import ImageFeatures
-from visforce_tools.node_main import run_node
-from visforce_tools.params import P, declare
-from visforce_tools.rejects import Rejections
-from visforce_tools.rt import set_fifo_priority
+from visforce_runtime.node_main import run_node
+from visforce_runtime.params import P, declare
+from visforce_runtime.rejects import Rejections
+from visforce_runtime.rt import set_fifo_priority
 from visforce_vision.marker_tracker import as_rgb
 from visforce_vision.point_tracker import (
     ARUCO_DICTIONARIES,
@@ -187,7 +187,7 @@ class PointTrackerNode(Node):
 
     def _reject(self, key: str, why: str) -> None:
         """Count a rejected input under ``key`` ("<topic>.<field>") and log why (throttled
-        per key: :class:`visforce_tools.rejects.Rejections`)."""
+        per key: :class:`visforce_runtime.rejects.Rejections`)."""
         self.rejected.reject(self.get_logger(), key, why)
 
     def _on_info(self, msg: CameraInfo) -> None:

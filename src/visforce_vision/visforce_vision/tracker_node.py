@@ -22,10 +22,10 @@ from rclpy.qos import QoSProfile
 from sensor_msgs.msg import CameraInfo, Image
 
 from visforce_msgs.msg import ImageFeatures
-from visforce_tools.node_main import run_node
-from visforce_tools.params import P, declare
-from visforce_tools.rejects import Rejections
-from visforce_tools.rt import set_fifo_priority
+from visforce_runtime.node_main import run_node
+from visforce_runtime.params import P, declare
+from visforce_runtime.rejects import Rejections
+from visforce_runtime.rt import set_fifo_priority
 from visforce_vision.marker_tracker import ERROR, TRACKING, MarkerTracker, TrackerConfig, as_rgb
 
 PARAMS = [
@@ -80,7 +80,7 @@ class TrackerNode(Node):
 
     def _reject(self, field: str, what: str) -> None:
         """Count a rejected input under ``field`` ("<topic>.<field>") and log why (throttled
-        per key: :class:`visforce_tools.rejects.Rejections`)."""
+        per key: :class:`visforce_runtime.rejects.Rejections`)."""
         self.rejected.reject(self.get_logger(), field, what)
 
     def _on_info(self, msg: CameraInfo) -> None:

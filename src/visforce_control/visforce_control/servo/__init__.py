@@ -6,8 +6,6 @@ Modules:
     pose         e_p (eq. 11) and L_p (eq. 13)
     homography   OpenCV homography + decomposition, eqs. (8)-(10), with degeneracy errors
     laws         the four laws, one interface, second order by eq. (28)
-    camera_sim   the free-flying second-order camera of section 5
-    reproduce    ``python -m visforce_control.servo.reproduce --out runs/sipvs``
 """
 
 from .geometry import integrate_body_twist, l_omega, matrix_from_rotvec, rotvec_from_matrix, skew

@@ -1,5 +1,0 @@
-import sys
-
-from visforce_tools.cli import main
-
-sys.exit(main())
