@@ -16,8 +16,8 @@ numpy array of the field's dtype (the array passed in, **not a copy**, when it a
 dtype and shape: hand the message arrays you do not modify afterwards, as intra-process
 ownership requires anyway); a numeric sequence as an ``array.array`` of the field's typecode.
 test/visforce_runtime/test_fastmsg.py checks builder and constructor give equal messages for
-every type of the common packages and of visforce_msgs. A type it cannot generate (a field name that is a Python
-keyword, an unknown layout) gets a builder that calls the constructor.
+every type of the common packages and of visforce_msgs. A type it cannot generate (a field
+name that is a Python keyword, an unknown layout) gets a builder that calls the constructor.
 
 Nothing here imports rclpy.
 """

@@ -1,6 +1,7 @@
 """Declare a node's parameters from one table, with descriptors, ranges and live validation.
 
-Every tunable of a visforce node is listed once, as a :class:`P`, next to the node. ``declare``
+Every tunable of a visforce node is listed once, as a :class:`~visforce_runtime.spec.P` in its
+core config's table (:mod:`visforce_runtime.spec`) or next to the node. ``declare``
 declares them with a :class:`ParameterDescriptor` (description, numeric range, read-only flag)
 so that ``visforce param describe`` and rclpy's own range check work, and installs an
 on-set callback that also checks choices, array lengths and finiteness, and names the
@@ -9,10 +10,8 @@ parameter and the value in the reason of a rejected set.
 
 from __future__ import annotations
 
-import math
 import re
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
 from typing import Any
 
 from rcl_interfaces.msg import (
@@ -24,69 +23,31 @@ from rcl_interfaces.msg import (
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
+from visforce_runtime.spec import P
 
-def _empty(value: Any) -> bool:
-    return isinstance(value, str | list | tuple) and len(value) == 0
+__all__ = ["P", "declare", "descriptor"]
 
 
-@dataclass(frozen=True)
-class P:
-    """One parameter: name, default, description, optional range/choices/length.
-
-    :meth:`check` refuses, besides what ``lo``/``hi``, ``choices`` and ``length`` exclude,
-    every non-finite number, and an empty string or array for a parameter whose default is
-    not empty: ``''``/``[]`` is a value only where it is the default (or the default is a
-    bare type, no value), which the description then gives its meaning ("empty: none",
-    "default: all").
-    """
-
-    name: str
-    default: Any
-    description: str
-    lo: float | None = None
-    hi: float | None = None
-    choices: Sequence[str] | None = None
-    length: int | None = None  # exact array length, for array parameters
-    read_only: bool = False
-
-    def descriptor(self) -> ParameterDescriptor:
-        d = ParameterDescriptor(description=self.description, read_only=self.read_only)
-        if self.choices:
-            d.additional_constraints = "one of: " + ", ".join(self.choices)
-        scalar = not isinstance(self.default, list | tuple)
-        if scalar and self.lo is not None and self.hi is not None:
-            if isinstance(self.default, bool):
-                pass
-            elif isinstance(self.default, int):
-                d.integer_range = [IntegerRange(from_value=int(self.lo), to_value=int(self.hi))]
-            elif isinstance(self.default, float):
-                d.floating_point_range = [
-                    FloatingPointRange(from_value=float(self.lo), to_value=float(self.hi))
-                ]
-        elif not scalar and self.lo is not None:
-            d.additional_constraints = f"each element in [{self.lo}, {self.hi}]"
-        return d
-
-    def check(self, value: Any) -> str | None:
-        """None if ``value`` is acceptable, else a reason naming the parameter and value."""
-        values = list(value) if isinstance(value, list | tuple) else [value]
-        is_array = isinstance(self.default, list | tuple)
-        if self.length is not None and is_array and len(values) != self.length:
-            return f"{self.name}: expected {self.length} values, got {len(values)}"
-        if self.choices is not None and value not in self.choices:
-            return f"{self.name}: '{value}' is not one of {', '.join(self.choices)}"
-        if _empty(value) and not (
-            _empty(self.default) or isinstance(self.default, Parameter.Type)
-        ):
-            return f"{self.name}: must not be empty"
-        for v in values:
-            if isinstance(v, bool) or not isinstance(v, int | float):
-                continue
-            if not math.isfinite(v):
-                return f"{self.name}: value {v} is not finite"
-            if self.lo is not None and v < self.lo or self.hi is not None and v > self.hi:
-                return f"{self.name}: value {v} is outside [{self.lo}, {self.hi}]"
-        return None
+def descriptor(p: P) -> ParameterDescriptor:
+    """The ROS descriptor of a table row: description (with its unit), numeric range,
+    choices, read-only flag."""
+    text = f"{p.description} [{p.unit}]" if p.unit else p.description
+    d = ParameterDescriptor(description=text, read_only=p.read_only)
+    if p.choices:
+        d.additional_constraints = "one of: " + ", ".join(p.choices)
+    scalar = not isinstance(p.default, list | tuple)
+    if scalar and p.lo is not None and p.hi is not None:
+        if isinstance(p.default, bool):
+            pass
+        elif isinstance(p.default, int):
+            d.integer_range = [IntegerRange(from_value=int(p.lo), to_value=int(p.hi))]
+        elif isinstance(p.default, float):
+            d.floating_point_range = [
+                FloatingPointRange(from_value=float(p.lo), to_value=float(p.hi))
+            ]
+    elif not scalar and p.lo is not None:
+        d.additional_constraints = f"each element in [{p.lo}, {p.hi}]"
+    return d
 
 
 def _integers_as_floats(overrides: dict, name: str, default: Any) -> None:
@@ -149,7 +110,7 @@ def declare(
     for s in specs:
         default = list(s.default) if isinstance(s.default, tuple) else s.default
         _integers_as_floats(overrides, s.name, default)
-        value = node.declare_parameter(s.name, default, s.descriptor()).value
+        value = node.declare_parameter(s.name, default, descriptor(s)).value
         if isinstance(value, list | tuple) or hasattr(value, "tolist"):
             value = list(value)
         reason = s.check(value)
