@@ -21,15 +21,20 @@ build: bootstrap
 # The pure-Python cores in parallel; the node and integration tests one at a time, since
 # they time real DDS traffic between processes and two cores are easily oversubscribed; a
 # node test that misses a DDS deadline on a loaded machine gets one rerun (a real bug fails twice).
-test: bootstrap
+test: lint
 	@$(ENV) python -m pytest -m unit -n $(JOBS) -q $(PYTEST_ARGS) \
 	  && python -m pytest -m "not unit" -q -rR --reruns 1 --reruns-delay 1 $(PYTEST_ARGS)
 
 test-unit: bootstrap
 	@$(ENV) python -m pytest -m unit $(PYTEST_ARGS)
 
+# Style, the import contracts of pyproject.toml (against the sources, not the installed
+# copies) and every package.xml against what its code imports.
+SRC_PATH := $(subst $(eval) ,:,$(abspath $(filter-out src/visforce_msgs/,$(wildcard src/*/))))
 lint: bootstrap
-	@$(ENV) ruff check src test scripts && black --check -q src test scripts
+	@$(ENV) ruff check src test scripts && black --check -q src test scripts \
+	  && PYTHONPATH="$(SRC_PATH):$$PYTHONPATH" lint-imports --no-cache \
+	  && python scripts/check_package_deps.py
 
 format: bootstrap
 	@$(ENV) black -q src test scripts && ruff check --fix -q src test scripts
