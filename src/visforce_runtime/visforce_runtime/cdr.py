@@ -6,8 +6,8 @@
 Why: ``rclpy.serialization.serialize_message`` converts the whole Python message into a C
 message (one property call and often one malloc per field), serializes that and frees it. In
 the station's container (one thread, every message of every 1 kHz topic serialized for the
-recorder, ``visforce_runtime.intra``) that was about a quarter of the step (``make demo`` with
-serialization skipped: 0.57 -> 0.43 ms of CPU per step). This module generates, once per
+recorder, ``visforce_runtime.intra``) that was about a quarter of the step
+(docs/PERFORMANCE.md). This module generates, once per
 type, a Python function from the type's rosidl description (``__slots__``, ``SLOT_TYPES``)
 that reads the slots directly and packs runs of fixed-layout fields with one precompiled
 ``struct`` call.

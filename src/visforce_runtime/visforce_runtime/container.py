@@ -8,10 +8,11 @@ The ROS 2 answer to the cost of many processes is composition (``rclcpp_componen
 rosbag2's composable recorder); rclpy has no component container, so this is one. The
 components are the very node classes that also run alone (``visforce run visforce_sim sim``):
 they keep their names, parameters and topics, and still talk over topics; Fast DDS delivers
-between nodes of one process without a transport. On this 2-core VM a lockstep message
-between two processes costs 127-158 us of CPU (a thread wake-up on each side), inside one
-process about 20 us (``visforce run visforce_runtime ipc_bench``), which is what lets a
-lockstep graph of 1 kHz nodes run in real time (docs/ARCHITECTURE.md, "Processes").
+between nodes of one process without a transport. A lockstep message between two processes
+costs a thread wake-up on each side; inside one process it costs several times less
+(``visforce run visforce_runtime ipc_bench`` measures both; docs/PERFORMANCE.md has the
+figures), which is what lets a lockstep graph of 1 kHz nodes run in real time
+(docs/ARCHITECTURE.md, "Processes").
 
 Parameters of the container node:
   components      string[]  (read only) the nodes to create, in order: ``pkg::Class`` or

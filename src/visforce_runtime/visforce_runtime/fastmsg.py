@@ -6,9 +6,10 @@
 Why: a generated rclpy message builds every default field in ``__init__`` (numpy arrays, nested
 messages) and then each property setter converts what it is given (``numpy.array(value,
 dtype)``: a copy per fixed-size array field). Building and filling the controller's state
-message that way costs about 15 us; this module's builder, generated once per type from its
-rosidl description, writes the slots directly and makes defaults only for the fields not
-given: under 1 us. The 1 kHz nodes of the station build six such messages per step.
+message that way costs over ten times what this module's builder does (docs/PERFORMANCE.md):
+generated once per type from its rosidl description, it writes the slots directly and makes
+defaults only for the fields not given. The 1 kHz nodes of the station build six such
+messages per step.
 
 What a builder stores is what the setters store (with ``ROS_PYTHON_CHECK_FIELDS`` unset, the
 default): numbers, strings and nested messages as given; a fixed-size numeric array as a

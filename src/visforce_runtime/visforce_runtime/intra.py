@@ -3,12 +3,13 @@
 
 Between two nodes of one process Fast DDS still converts every message to C, serializes it,
 queues it in the reader, and the subscriber's executor converts it back to a new Python
-object: a lockstep message costs 19-23 us of CPU that way on this 2-core VM, and 4.3 us with
-:class:`IntraProcess` (``visforce run visforce_runtime ipc_bench``). With it, a publisher whose
+object. :class:`IntraProcess` skips all of that (about a fifth of the CPU per lockstep message:
+``visforce run visforce_runtime ipc_bench``, figures in docs/PERFORMANCE.md). With it, a
+publisher whose
 every subscriber lives in the same process hands the message object itself to the typed
 subscribers, and one serialized copy to the raw ones (a recorder); DDS carries nothing. The
 copy comes from :mod:`visforce_runtime.cdr`, a per-type generated encoder, where rclpy's
-``serialize_message`` cost about a quarter of the station's step (``make demo``).
+``serialize_message`` cost about a quarter of the station's step (docs/PERFORMANCE.md).
 
 Rules (those of rclcpp's intra-process manager; where Python differs, they say so):
 - A topic goes through DDS, as without this module, whenever a subscriber outside the process
@@ -191,7 +192,7 @@ class IntraProcess:
         queue = self._queue
         get_ident = threading.get_ident
         thread = self._thread
-        readers = [-1, 0]  # (chain, DDS readers then): get_subscription_count costs ~1 us
+        readers = [-1, 0]  # (chain, DDS readers then): get_subscription_count is not free
 
         def publish(msg: Any) -> None:
             if not local or type(msg) is not msg_type or get_ident() != thread:

@@ -67,9 +67,9 @@ def stop_requested() -> bool:
 def make_executor() -> Executor:
     """The executor every visforce node spins: rclpy's C++ ``EventsExecutor``.
 
-    A lockstep JointState message between two processes costs 127-158 us of CPU with it and
-    304-327 us with ``SingleThreadedExecutor`` on this 2-core machine (``visforce run
-    visforce_runtime ipc_bench``), which decides how fast a lockstep graph of 1 kHz nodes runs.
+    A lockstep message between two processes costs about half the CPU it costs with
+    ``SingleThreadedExecutor`` (``visforce run visforce_runtime ipc_bench``; figures in
+    docs/PERFORMANCE.md), which decides how fast a lockstep graph of 1 kHz nodes runs.
     Its callbacks get no message info (a two-argument callback is called with the message
     only).
     ``VISFORCE_EXECUTOR=single`` selects the pure-Python executor instead.
@@ -112,8 +112,8 @@ def spin(executor: Executor) -> None:
     """Spin until SIGINT/SIGTERM or shutdown, in slices of ``SPIN_SLICE_S``.
 
     Each slice is one ``spin_until_future_complete`` on a future that never completes: the
-    executor dispatches event after event in C++ (1.9 us less per event than a Python loop of
-    ``spin_once`` in an in-process ping-pong; a lockstep step has about 20 events) and
+    executor dispatches event after event in C++ (cheaper per event than a Python loop of
+    ``spin_once``; a lockstep step has about 20 events) and
     returns at the slice's end, when the stop flag and the context are read. (The
     EventsExecutor's own ``spin()``, rclpy 7.1.6, holds the GIL while it waits and never
     returns on a signal.)"""

@@ -1,9 +1,9 @@
 """Real-time scheduling for the 1 kHz nodes on the wall clock (``clock_mode: realtime``).
 
 A real station runs its servo loop under a real-time policy so that a busy machine delays it
-by microseconds, not by a scheduler slice. On this 2-core machine the realtime graph (five
-Python processes) otherwise misses most 1 ms deadlines: the sim's step lateness was p50 3.9 ms
-under the default policy. Nothing here imports rclpy.
+by microseconds, not by a scheduler slice. Under the default policy a realtime graph of
+several Python processes on a small machine misses most 1 ms deadlines (docs/PERFORMANCE.md
+has the lateness measured with and without it). Nothing here imports rclpy.
 """
 
 from __future__ import annotations

@@ -81,7 +81,7 @@ def _worker(
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     os.environ.setdefault("MUJOCO_GL", "egl")
     # Mesa's llvmpipe would render on every core at once, 30 times a second, preempting the
-    # 1 kHz loop on a 2-core machine; one rasteriser thread leaves the other cores free.
+    # 1 kHz loop on a small machine; one rasteriser thread leaves the other cores free.
     os.environ.setdefault("LP_NUM_THREADS", "1")
     shm = shared_memory.SharedMemory(name=shm_name)
     frames = None
@@ -173,8 +173,8 @@ class ProcessRenderer:
         self._proc.start()
         child.close()
         self._lock = threading.Lock()
-        # Connection.poll(0) builds a selector per call (~30 us): a standing poll object
-        # answers "anything to read?" in ~1 us, and the realtime sim asks every step
+        # Connection.poll(0) builds a selector per call: a standing poll object answers
+        # "anything to read?" far cheaper, and the realtime sim asks every step
         self._ready = select.poll()
         self._ready.register(self._conn.fileno(), select.POLLIN)
         self._next_job = 0
