@@ -7,6 +7,7 @@ every lockstep state, the designer samples of a task and its ``load_task`` servi
 from __future__ import annotations
 
 import os
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -23,11 +24,21 @@ from visforce_runtime.testing import Collector, wait_for
 ROOT = Path(__file__).resolve().parents[2]
 STATION = ("visforce_runtime", "visforce_models", "visforce_control")
 ABSENT = ("visforce_sim", "visforce_vision", "visforce_bringup", "visforce_cli")
+PACKAGES = ("runtime", "models", "sim", "vision", "control", "cli", "bringup")
 RELIABLE = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
 
 
-def _strip(value: str, drop: tuple[str, ...]) -> str:
-    return os.pathsep.join(p for p in value.split(os.pathsep) if p and not p.startswith(drop))
+def _strip(value: str) -> str:
+    """Drop every path entry that holds a visforce package other than the interfaces: a
+    colcon install or source directory of one (``.../install/visforce_sim/...``,
+    ``src/visforce_sim``), or a directory containing one (a site-packages it was put in)."""
+
+    def foreign(entry: str) -> bool:
+        if re.search(r"/(install|src)/visforce_(?!msgs\b)\w+", entry):
+            return True
+        return any(Path(entry, f"visforce_{name}").exists() for name in PACKAGES)
+
+    return os.pathsep.join(p for p in value.split(os.pathsep) if p and not foreign(p))
 
 
 @pytest.fixture(scope="module")
@@ -35,12 +46,13 @@ def station_env(tmp_path_factory: pytest.TempPathFactory) -> dict[str, str]:
     """colcon build of the three packages into a fresh install base; the environment of that
     workspace over the venv and the underlay's visforce_msgs, nothing else of this one."""
     ws = tmp_path_factory.mktemp("station")
-    main_install = str(ROOT / "install")
-    msgs = os.path.join(main_install, "visforce_msgs")
-    drop = (os.path.join(main_install, ""), os.path.join(str(ROOT / "src"), ""))
+    import visforce_msgs
+
+    # the interfaces' install prefix (lib/pythonX.Y/site-packages/visforce_msgs/__init__.py)
+    msgs = str(Path(visforce_msgs.__file__).resolve().parents[4])
     base = dict(os.environ)
     for key in ("PYTHONPATH", "AMENT_PREFIX_PATH", "CMAKE_PREFIX_PATH", "LD_LIBRARY_PATH"):
-        base[key] = _strip(base.get(key, ""), drop)
+        base[key] = _strip(base.get(key, ""))
     site = f"lib/python{sys.version_info.major}.{sys.version_info.minor}/site-packages"
     base["AMENT_PREFIX_PATH"] = os.pathsep.join([msgs, base["AMENT_PREFIX_PATH"]])
     base["CMAKE_PREFIX_PATH"] = os.pathsep.join([msgs, base["CMAKE_PREFIX_PATH"]])
