@@ -20,23 +20,14 @@ tools (see :mod:`visforce_cli.bagio`). Errors are one line on stderr and exit co
 from __future__ import annotations
 
 import argparse
-import math
 import re
 import sys
 from typing import Any
 
 from visforce_cli import bagio
-from visforce_cli.topic import positive_float
+from visforce_cli.common import add_verb, non_negative_float, positive_float, run_verb, verb_parser
 
-
-def _non_negative_float(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not a number: '{text}'") from None
-    if not value >= 0 or math.isinf(value):
-        raise argparse.ArgumentTypeError(f"must be a number >= 0, got {text}")
-    return value
+PROG = "visforce bag"
 
 
 def _size(text: str) -> int:
@@ -124,12 +115,9 @@ def cmd_repair(args: argparse.Namespace) -> int:
 
 def build_parser() -> argparse.ArgumentParser:
     """The ``visforce bag`` argument parser."""
-    parser = argparse.ArgumentParser(
-        prog="visforce bag", description="Record, play, inspect and repair rosbag2 MCAP bags."
-    )
-    sub = parser.add_subparsers(dest="verb", metavar="VERB")
+    parser, sub = verb_parser(PROG, "Record, play, inspect and repair rosbag2 MCAP bags.")
 
-    p = sub.add_parser("record", help="record topics into a bag")
+    p = add_verb(sub, "record", cmd_record, "record topics into a bag")
     p.add_argument("topics", nargs="*", help="topics to record")
     p.add_argument("-a", "--all", action="store_true", help="record every topic")
     p.add_argument("-e", "--regex", type=_regex, help="also record topics matching this regex")
@@ -153,12 +141,11 @@ def build_parser() -> argparse.ArgumentParser:
         help="close the chunk and flush the file this often [s] (default 0.25, max 0.5)",
     )
     p.add_argument("--use-sim-time", action="store_true", help="log times from /clock")
-    p.set_defaults(func=cmd_record)
 
-    p = sub.add_parser("play", help="republish a bag with its recorded timing")
+    p = add_verb(sub, "play", cmd_play, "republish a bag with its recorded timing")
     p.add_argument("bag")
     p.add_argument("-r", "--rate", type=positive_float, default=1.0, help="speed factor")
-    p.add_argument("--start-offset", type=_non_negative_float, default=0.0, help="skip [s]")
+    p.add_argument("--start-offset", type=non_negative_float, default=0.0, help="skip [s]")
     p.add_argument("--topics", nargs="+", help="play only these topics")
     p.add_argument("--regex", type=_regex, help="play only topics matching this regex")
     p.add_argument("--remap", nargs="+", metavar="FROM:=TO", help="rename topics")
@@ -170,43 +157,27 @@ def build_parser() -> argparse.ArgumentParser:
         const=40.0,
         help="publish /clock from the bag time at HZ (default 40 Hz)",
     )
-    p.add_argument("-d", "--delay", type=_non_negative_float, default=0.0, help="wait first [s]")
+    p.add_argument("-d", "--delay", type=non_negative_float, default=0.0, help="wait first [s]")
     p.add_argument(
         "--wait-for-subscribers",
-        type=_non_negative_float,
+        type=non_negative_float,
         default=0.0,
         metavar="S",
         help="wait up to S seconds for every topic to have a subscriber",
     )
-    p.set_defaults(func=cmd_play)
 
-    p = sub.add_parser("info", help="duration, topics, types, counts and rates of a bag")
+    p = add_verb(sub, "info", cmd_info, "duration, topics, types, counts and rates of a bag")
     p.add_argument("bag")
-    p.set_defaults(func=cmd_info)
 
-    p = sub.add_parser("repair", help="finalize the truncated files of a killed recording")
+    p = add_verb(sub, "repair", cmd_repair, "finalize the truncated files of a killed recording")
     p.add_argument("bag")
     p.add_argument("--no-backup", action="store_true", help="do not keep <file>.truncated")
-    p.set_defaults(func=cmd_repair)
     return parser
 
 
 def main(argv: list[str]) -> int:
     """Entry point of ``visforce bag``."""
-    parser = build_parser()
-    args = parser.parse_args(argv)
-    if getattr(args, "func", None) is None:
-        parser.print_help(sys.stderr)
-        return 2
-    try:
-        return int(args.func(args) or 0)
-    except bagio.BagError as exc:
-        print(f"visforce bag {args.verb}: error: {exc}", file=sys.stderr)
-        return 1
-    except KeyboardInterrupt:
-        return 0
-    except BrokenPipeError:
-        return 0
+    return run_verb(PROG, build_parser(), argv, (bagio.BagError,))
 
 
 if __name__ == "__main__":

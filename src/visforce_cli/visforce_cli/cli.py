@@ -20,6 +20,8 @@ import argparse
 import importlib
 import sys
 
+from visforce_cli.common import EXIT_USAGE, fail
+
 # sub-command -> (module, one-line help)
 COMMANDS: dict[str, tuple[str, str]] = {
     "run": ("visforce_cli.run", "run an executable of a package (like `ros2 run`)"),
@@ -44,17 +46,20 @@ def main(argv: list[str] | None = None) -> int:
         return 0 if argv else 2
     name = argv[0]
     if name not in COMMANDS:
-        parser.print_usage(sys.stderr)
-        print(
-            f"visforce: unknown command '{name}'; choose from {', '.join(COMMANDS)}",
-            file=sys.stderr,
+        choices = ", ".join(COMMANDS)
+        return fail(
+            "visforce",
+            f"unknown command '{name}'; choose from {choices}",
+            EXIT_USAGE,
+            usage=parser.format_usage(),
+            label=None,
         )
-        return 2
     try:
         module = importlib.import_module(COMMANDS[name][0])
     except ModuleNotFoundError as exc:
-        print(f"visforce {name}: not available in this build ({exc})", file=sys.stderr)
-        return 2
+        return fail(
+            f"visforce {name}", f"not available in this build ({exc})", EXIT_USAGE, label=None
+        )
     return int(module.main(argv[1:]) or 0)
 
 

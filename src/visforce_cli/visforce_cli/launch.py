@@ -28,7 +28,6 @@ Exit codes: 0 success or requested shutdown; 1 a node failed (or could not be st
 from __future__ import annotations
 
 import contextlib
-import ctypes
 import datetime
 import os
 import shlex
@@ -42,6 +41,13 @@ from dataclasses import dataclass, field
 from typing import IO, Any
 
 from visforce_cli import executables
+from visforce_cli.common import (
+    EXIT_USAGE,
+    UsageError,
+    fail,
+    run_command,
+    set_parent_death_signal,
+)
 from visforce_cli.launch_yaml import (
     LaunchDescription,
     LaunchError,
@@ -50,6 +56,7 @@ from visforce_cli.launch_yaml import (
     parse_overrides,
 )
 
+PROG = "visforce launch"
 USAGE = (
     "usage: visforce launch [-h] [-p] [-s] FILE [name:=value ...]\n"
     "       visforce launch [-h] [-p] [-s] PKG FILE [name:=value ...]"
@@ -58,10 +65,6 @@ SIGINT_TIMEOUT = 2.0  # s a node gets to exit after SIGINT before SIGTERM
 SIGTERM_TIMEOUT = 1.5  # s after SIGTERM before SIGKILL
 SIGKILL_TIMEOUT = 0.5  # s to wait for the kernel after SIGKILL
 SHUTDOWN_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
-
-
-class UsageError(ValueError):
-    """The command line of `visforce launch` is malformed."""
 
 
 @dataclass
@@ -159,12 +162,6 @@ def log_root(env: dict[str, str] | None = None) -> str:
     return os.path.join(os.path.expanduser("~"), ".ros", "log")
 
 
-def _set_parent_death_signal() -> None:
-    """In the child: have the kernel send SIGTERM if `visforce launch` itself dies."""
-    with contextlib.suppress(Exception):
-        ctypes.CDLL(None).prctl(1, int(signal.SIGTERM), 0, 0, 0)  # PR_SET_PDEATHSIG
-
-
 def _describe_exit(code: int) -> str:
     if code < 0:
         try:
@@ -259,7 +256,7 @@ class Supervisor:
                 env=env,
                 cwd=child.spec.cwd,
                 start_new_session=True,  # own process group: signals come from us only
-                preexec_fn=_set_parent_death_signal,  # reader threads start after all forks
+                preexec_fn=set_parent_death_signal,  # reader threads start after all forks
             )
         except OSError as exc:
             self.say(f"cannot start {child.spec.label} ({shlex.join(child.cmd)}): {exc}", True)
@@ -380,18 +377,8 @@ def show_args(description: LaunchDescription) -> None:
         print(f"        (default: '{arg.default}')" if arg.default is not None else "")
 
 
-def main(argv: list[str]) -> int:
-    """Entry point of `visforce launch`; returns the exit code."""
-    try:
-        options = parse_args(argv)
-    except UsageError as exc:
-        print(USAGE, file=sys.stderr)
-        print(f"visforce launch: error: {exc}", file=sys.stderr)
-        return 2
-    if options is None:
-        print(USAGE)
-        print(__doc__.split("\n\n", 1)[1].rstrip())
-        return 0
+def start(options: Options) -> int:
+    """Load, check and run (or print) the launch file; returns the exit code."""
     try:
         description = load(options.file, options.overrides, lenient=options.show_args)
         if options.show_args:
@@ -399,8 +386,7 @@ def main(argv: list[str]) -> int:
             return 0
         plan = resolve(description)
     except LaunchError as exc:
-        print(f"visforce launch: error: {exc}", file=sys.stderr)
-        return 2
+        return fail(PROG, exc, EXIT_USAGE)
     for name in description.unused_overrides:
         declared = ", ".join(sorted({a.name for a in description.arguments})) or "none"
         print(
@@ -418,3 +404,8 @@ def main(argv: list[str]) -> int:
         print("[launch] the launch file starts no node", file=sys.stderr)
         return 0
     return Supervisor(plan).run()
+
+
+def main(argv: list[str]) -> int:
+    """Entry point of `visforce launch`; returns the exit code."""
+    return run_command(PROG, USAGE, __doc__, parse_args, start, argv)

@@ -33,16 +33,24 @@ from rcl_interfaces.srv import (
     SetParameters,
 )
 
-from visforce_cli.topic import (
+from visforce_cli.common import (
     CliError,
+    add_verb,
     cli_node,
     domain_note,
     is_hidden_name,
     other_nodes,
+    out,
+    positive_timeout,
     run_verb,
     settle,
+    verb_parser,
 )
+from visforce_runtime import msgutil
 
+PROG = "visforce param"
+ERRORS = (CliError, msgutil.MsgUtilError)
+"""What a verb raises for a one-line error and exit code 1."""
 DEFAULT_TIMEOUT_S = 5.0
 """Longest wait for a node's parameter services and for each answer."""
 
@@ -338,8 +346,7 @@ class ParameterClient:
 
 
 def _print(text: str) -> None:
-    sys.stdout.write(text + "\n")
-    sys.stdout.flush()
+    out(text + "\n")
 
 
 def cmd_list(args: argparse.Namespace) -> int:
@@ -460,8 +467,7 @@ def cmd_dump(args: argparse.Namespace) -> int:
             f.write(text)
         _print(f"wrote {args.output}")
     else:
-        sys.stdout.write(text)
-        sys.stdout.flush()
+        out(text)
     return 0
 
 
@@ -470,36 +476,22 @@ def cmd_dump(args: argparse.Namespace) -> int:
 # --------------------------------------------------------------------------------------------
 
 
-def _timeout(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not a number: '{text}'") from None
-    if not value > 0:
-        raise argparse.ArgumentTypeError(f"must be positive, got {text}")
-    return value
-
-
 def build_parser() -> argparse.ArgumentParser:
     """The ``visforce param`` argument parser."""
-    parser = argparse.ArgumentParser(
-        prog="visforce param", description="List, get, set, describe and dump node parameters."
-    )
-    sub = parser.add_subparsers(dest="verb", metavar="VERB")
+    parser, sub = verb_parser(PROG, "List, get, set, describe and dump node parameters.")
 
     def verb(name: str, help_text: str, func: Any, node_optional: bool = False) -> Any:
-        p = sub.add_parser(name, help=help_text)
+        p = add_verb(sub, name, func, help_text)
         if node_optional:
             p.add_argument("node", nargs="?", help="node name, e.g. /talker (default: all)")
         else:
             p.add_argument("node", help="node name, e.g. /talker or /ns/node")
         p.add_argument(
             "--timeout",
-            type=_timeout,
+            type=positive_timeout,
             default=DEFAULT_TIMEOUT_S,
             help=f"longest wait for the node's services [s] (default {DEFAULT_TIMEOUT_S:g})",
         )
-        p.set_defaults(func=func)
         return p
 
     p = verb("list", "list the parameters of a node (or of every node)", cmd_list, True)
@@ -518,4 +510,4 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str]) -> int:
     """Entry point of ``visforce param``."""
-    return run_verb("visforce param", build_parser(), argv)
+    return run_verb(PROG, build_parser(), argv, ERRORS)

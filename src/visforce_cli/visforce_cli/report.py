@@ -33,12 +33,14 @@ import yaml
 
 from visforce_cli import bagio
 from visforce_cli.bagio import BagData, BagError
+from visforce_cli.common import EXIT_USAGE, fail
 from visforce_runtime import msgutil
 
 ReportFunction = Callable[..., dict]
 REPORTS: dict[str, ReportFunction] = {}
 """Reports registered with :func:`register_report`."""
 ENTRY_POINT_GROUP = "visforce.reports"
+PROG = "visforce report"
 
 Series = tuple[np.ndarray, np.ndarray]
 
@@ -222,7 +224,7 @@ def _parse_options(items: Iterable[str]) -> dict[str, Any]:
 
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
-        prog="visforce report", description="Plot bag fields against time; run named reports."
+        prog=PROG, description="Plot bag fields against time; run named reports."
     )
     parser.add_argument("bag", nargs="?", help="bag directory or .mcap file")
     parser.add_argument(
@@ -249,9 +251,7 @@ def main(argv: list[str]) -> int:
                 print(f"{name}: {doc[0] if doc else ''}")
             return 0
         if not args.bag:
-            parser.print_usage(sys.stderr)
-            print("visforce report: error: give a bag", file=sys.stderr)
-            return 2
+            return fail(PROG, "give a bag", EXIT_USAGE, usage=parser.format_usage())
         if not args.plot and not args.report:
             raise ReportError("give --plot /topic.field (repeatable) or --report NAME")
         bag = bagio.open_bag(args.bag)
@@ -268,8 +268,7 @@ def main(argv: list[str]) -> int:
             print(json.dumps(result, indent=2, default=str))
         return 0
     except (BagError, msgutil.MsgUtilError) as exc:
-        print(f"visforce report: error: {exc}", file=sys.stderr)
-        return 1
+        return fail(PROG, exc)
 
 
 if __name__ == "__main__":

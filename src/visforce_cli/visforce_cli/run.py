@@ -17,23 +17,25 @@ what does) or it cannot be started; 2 for a usage error.
 from __future__ import annotations
 
 import contextlib
-import ctypes
 import os
 import shlex
 import signal
 import subprocess
-import sys
 from collections.abc import Callable
 from typing import Any
 
 from visforce_cli import executables
+from visforce_cli.common import (
+    EXIT_FAILURE,
+    UsageError,
+    fail,
+    run_command,
+    set_parent_death_signal,
+)
 
+PROG = "visforce run"
 USAGE = "usage: visforce run [-h] [--prefix CMD] PKG EXE [args ...] [--ros-args ...]"
 FORWARDED_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
-
-
-class UsageError(ValueError):
-    """The command line of `visforce run` is malformed."""
 
 
 def parse_args(argv: list[str]) -> tuple[str, str, str, list[str]] | None:
@@ -84,13 +86,6 @@ def exit_code(wait_status: int) -> int:
     return 128 - code if code < 0 else code
 
 
-def _set_parent_death_signal(sig: int) -> None:
-    """Linux: have the kernel send ``sig`` to this process when its parent dies."""
-    with contextlib.suppress(Exception):
-        libc = ctypes.CDLL(None, use_errno=True)
-        libc.prctl(1, int(sig), 0, 0, 0)  # PR_SET_PDEATHSIG
-
-
 def _terminal_fd() -> int | None:
     """stdin's fd when it is a terminal whose foreground process group is ours, else None."""
     try:
@@ -108,7 +103,7 @@ def _child_setup(tty_fd: int | None) -> Callable[[], None]:
             with contextlib.suppress(OSError):
                 os.tcsetpgrp(tty_fd, os.getpgrp())
         signal.signal(signal.SIGTTOU, signal.SIG_DFL)  # the parent ignores it
-        _set_parent_death_signal(signal.SIGTERM)
+        set_parent_death_signal(signal.SIGTERM)
 
     return setup
 
@@ -134,8 +129,7 @@ def execute(cmd: list[str], env: dict[str, str] | None = None) -> int:
         try:
             proc = subprocess.Popen(cmd, env=env, preexec_fn=_child_setup(tty_fd))
         except OSError as exc:
-            print(f"visforce run: cannot start {cmd[0]}: {exc}", file=sys.stderr)
-            return 1
+            return fail(PROG, f"cannot start {cmd[0]}: {exc}", label=None)
         child_pid = proc.pid
         with contextlib.suppress(OSError):  # the child does it too: whoever runs first wins
             os.setpgid(child_pid, child_pid)
@@ -172,26 +166,16 @@ def execute(cmd: list[str], env: dict[str, str] | None = None) -> int:
         signal.signal(signal.SIGTTOU, old_ttou)
 
 
-def main(argv: list[str]) -> int:
-    """Entry point of `visforce run`; returns the exit code."""
-    try:
-        parsed = parse_args(argv)
-    except UsageError as exc:
-        print(USAGE, file=sys.stderr)
-        print(f"visforce run: error: {exc}", file=sys.stderr)
-        return 2
-    if parsed is None:
-        print(USAGE)
-        print(__doc__.split("\n\n", 1)[1].rstrip())
-        return 0
-    prefix, package, executable, args = parsed
+def start(options: tuple[str, str, str, list[str]]) -> int:
+    """Find and execute the parsed command line; the exit code (1: no such executable)."""
+    prefix, package, executable, args = options
     try:
         path = executables.find_executable(package, executable)
-        cmd = build_command(prefix, path, args)
     except LookupError as exc:
-        print(f"visforce run: {exc}", file=sys.stderr)
-        return 1
-    except UsageError as exc:
-        print(f"visforce run: error: {exc}", file=sys.stderr)
-        return 2
-    return execute(cmd)
+        return fail(PROG, exc, EXIT_FAILURE, label=None)
+    return execute(build_command(prefix, path, args))
+
+
+def main(argv: list[str]) -> int:
+    """Entry point of `visforce run`; returns the exit code."""
+    return run_command(PROG, USAGE, __doc__, parse_args, start, argv)

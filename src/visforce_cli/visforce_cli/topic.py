@@ -17,37 +17,43 @@ Errors (unknown topic, type or field) are one line on stderr and exit code 1.
 from __future__ import annotations
 
 import argparse
-import contextlib
 import math
-import os
-import signal
 import sys
 import time
 from collections import deque
-from collections.abc import Callable, Iterator
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
-import rclpy
 import yaml
-from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.expand_topic_name import expand_topic_name
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
-from rclpy.signals import SignalHandlerOptions
 from rclpy.validate_full_topic_name import validate_full_topic_name
 
+from visforce_cli.common import (
+    CliError,
+    add_verb,
+    cli_node,
+    domain_note,
+    int_type,
+    is_hidden_name,
+    other_nodes,
+    out,
+    positive_float,
+    run_verb,
+    settle,
+    verb_parser,
+)
 from visforce_runtime import msgutil
 
+PROG = "visforce topic"
+ERRORS = (CliError, msgutil.MsgUtilError)
+"""What a verb raises for a one-line error and exit code 1."""
 DEFAULT_TYPE_WAIT_S = 5.0
-FIRST_MESSAGE_WAIT_S = 10.0  # [s] topic hz --duration: wait this long for the first message
 """How long ``echo``/``hz``/``info`` wait for an unknown topic to appear on the graph."""
-
-
-class CliError(Exception):
-    """A user-facing error: printed as one line on stderr, exit code 1."""
-
+FIRST_MESSAGE_WAIT_S = 10.0  # [s] topic hz --duration: wait this long for the first message
 
 # --------------------------------------------------------------------------------------------
 # Pure helpers (no ROS): rate statistics and QoS choice
@@ -135,57 +141,9 @@ def make_qos(reliability: str, durability: str, depth: int) -> QoSProfile:
     )
 
 
-def is_hidden_name(name: str) -> bool:
-    """True for topics/nodes with a path component starting with ``_`` (hidden in ROS 2)."""
-    return any(part.startswith("_") for part in name.split("/") if part)
-
-
 # --------------------------------------------------------------------------------------------
 # ROS shell
 # --------------------------------------------------------------------------------------------
-
-
-@contextlib.contextmanager
-def cli_node(purpose: str) -> Iterator[tuple[Node, SingleThreadedExecutor]]:
-    """An anonymous node (``_visforce_<purpose>_<pid>``) in its own context, with an executor.
-
-    No parameter services and no rosout, so the command does not disturb the graph. SIGINT
-    and SIGTERM raise KeyboardInterrupt in the main thread, so loops end cleanly.
-    """
-    context = Context()
-    rclpy.init(args=[], context=context, signal_handler_options=SignalHandlerOptions.NO)
-    node = Node(
-        f"_visforce_{purpose}_{os.getpid()}",
-        context=context,
-        start_parameter_services=False,
-        enable_rosout=False,
-        use_global_arguments=False,
-    )
-    executor = SingleThreadedExecutor(context=context)
-    executor.add_node(node)
-    previous = None
-    with contextlib.suppress(ValueError):  # only possible in the main thread
-        previous = signal.signal(signal.SIGTERM, _raise_interrupt)
-    try:
-        yield node, executor
-    finally:
-        if previous is not None:
-            signal.signal(signal.SIGTERM, previous)
-        with contextlib.suppress(Exception):
-            executor.remove_node(node)
-            node.destroy_node()
-        with contextlib.suppress(Exception):
-            executor.shutdown(timeout_sec=0.5)
-        rclpy.try_shutdown(context=context)
-
-
-def _raise_interrupt(*_: Any) -> None:
-    raise KeyboardInterrupt
-
-
-def domain_note() -> str:
-    """`` (ROS_DOMAIN_ID=N)``: where we looked, for error messages."""
-    return f" (ROS_DOMAIN_ID={os.environ.get('ROS_DOMAIN_ID', '0')})"
 
 
 def resolve_topic(node: Node, name: str) -> str:
@@ -196,46 +154,6 @@ def resolve_topic(node: Node, name: str) -> str:
     except Exception as exc:  # rclpy raises several exception types here
         raise CliError(f"invalid topic name '{name}': {exc}") from None
     return full
-
-
-def settle(
-    fetch: Callable[[], Any],
-    *,
-    ready: Callable[[Any], bool] | None = None,
-    min_time: float = 0.5,
-    quiet: float = 0.5,
-    max_time: float = 3.0,
-) -> Any:
-    """Poll ``fetch`` until discovery looks complete and return its last result.
-
-    Complete means: at least ``min_time`` s passed, ``ready(result)`` holds (e.g. some other
-    node was discovered) and the result did not change for ``quiet`` s. Never longer than
-    ``max_time`` s: DDS discovery on loopback usually takes 0.1 s but sometimes up to 3 s.
-    """
-    start = time.monotonic()
-    last = fetch()
-    last_change = start
-    while True:
-        now = time.monotonic()
-        if now - start >= max_time:
-            return last
-        if (
-            now - start >= min_time
-            and now - last_change >= quiet
-            and (ready is None or ready(last))
-        ):
-            return last
-        time.sleep(0.05)
-        current = fetch()
-        if current != last:
-            last, last_change = current, time.monotonic()
-
-
-def other_nodes(node: Node) -> list[str]:
-    """Fully qualified names of the nodes on the graph, this command's own node excluded."""
-    own = node.get_fully_qualified_name()
-    names = ((ns.rstrip("/") + "/" + name) for name, ns in node.get_node_names_and_namespaces())
-    return sorted(n for n in names if n != own)
 
 
 def _topics(node: Node) -> list[tuple[str, list[str]]]:
@@ -314,11 +232,6 @@ def _spin_until(
     return True
 
 
-def _out(text: str) -> None:
-    sys.stdout.write(text)
-    sys.stdout.flush()
-
-
 # --------------------------------------------------------------------------------------------
 # Verbs
 # --------------------------------------------------------------------------------------------
@@ -335,10 +248,10 @@ def cmd_list(args: argparse.Namespace) -> int:
     if not args.include_hidden_topics:
         topics = [(n, t) for n, t in topics if not is_hidden_name(n)]
     if args.count_topics:
-        _out(f"{len(topics)}\n")
+        out(f"{len(topics)}\n")
         return 0
     for name, types in topics:
-        _out(f"{name} [{', '.join(types)}]\n" if args.show_types else f"{name}\n")
+        out(f"{name} [{', '.join(types)}]\n" if args.show_types else f"{name}\n")
     return 0
 
 
@@ -349,7 +262,7 @@ def cmd_type(args: argparse.Namespace) -> int:
         types = wait_for_topic_types(node, topic, args.timeout)
         if not types:
             raise CliError(f"topic '{topic}' not found within {args.timeout:g} s{domain_note()}")
-    _out("".join(f"{t}\n" for t in types))
+    out("".join(f"{t}\n" for t in types))
     return 0
 
 
@@ -383,7 +296,7 @@ def cmd_info(args: argparse.Namespace) -> int:
     lines.append(f"Subscription count: {len(subs)}{sep}")
     if args.verbose:
         lines += [f"{info}\n" for info in subs]
-    _out("\n".join(lines) + "\n")
+    out("\n".join(lines) + "\n")
     return 0
 
 
@@ -416,7 +329,7 @@ def cmd_echo(args: argparse.Namespace) -> int:
                         print(f"warning: skipping message: {exc}", file=sys.stderr)
                     return
             received[0] += 1
-            _out(
+            out(
                 msgutil.format_echo(
                     value,
                     csv=args.csv,
@@ -470,11 +383,11 @@ def cmd_hz(args: argparse.Namespace) -> int:
                 finished = now - start >= args.duration
             if now >= next_report or finished:
                 if window.received == last_count:
-                    _out("no new messages\n")
+                    out("no new messages\n")
                 else:
                     stats = window.stats()
                     if stats is not None:
-                        _out(stats.format() + "\n")
+                        out(stats.format() + "\n")
                 last_count = window.received
                 next_report += 1.0
             if finished:
@@ -507,14 +420,14 @@ def cmd_pub(args: argparse.Namespace) -> int:
         pub = node.create_publisher(cls, topic, qos)
         deadline = time.monotonic() + args.timeout if args.timeout is not None else None
         if pub.get_subscription_count() < wait_subs:
-            _out(f"Waiting for at least {wait_subs} matching subscription(s)...\n")
+            out(f"Waiting for at least {wait_subs} matching subscription(s)...\n")
             if not _spin_until(
                 executor, lambda: pub.get_subscription_count() >= wait_subs, deadline
             ):
                 raise CliError(
                     f"no subscriber on '{topic}' within {args.timeout:g} s{domain_note()}"
                 )
-        _out("publisher: beginning loop\n")
+        out("publisher: beginning loop\n")
         period = 1.0 / args.rate
         count = 0
         next_time = time.monotonic()
@@ -524,7 +437,7 @@ def cmd_pub(args: argparse.Namespace) -> int:
                     msg = msgutil.dict_to_message(cls, values, now=now)  # fresh 'now' stamps
                 pub.publish(msg)
                 count += 1
-                _out(f"publishing #{count}: {msg!r}\n\n")
+                out(f"publishing #{count}: {msg!r}\n\n")
                 next_time += period
                 if times and count >= times:
                     break
@@ -540,30 +453,6 @@ def cmd_pub(args: argparse.Namespace) -> int:
 # --------------------------------------------------------------------------------------------
 
 
-def positive_float(text: str) -> float:
-    """argparse type: a finite number > 0 (shared by the topic and bag commands)."""
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not a number: '{text}'") from None
-    if not value > 0 or math.isinf(value):
-        raise argparse.ArgumentTypeError(f"must be a positive number, got {text}")
-    return value
-
-
-def _count(minimum: int) -> Callable[[str], int]:
-    def parse(text: str) -> int:
-        try:
-            value = int(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"not an integer: '{text}'") from None
-        if value < minimum:
-            raise argparse.ArgumentTypeError(f"must be at least {minimum}, got {value}")
-        return value
-
-    return parse
-
-
 def _add_qos_args(p: argparse.ArgumentParser, depth: int = 10) -> None:
     p.add_argument(
         "--qos-reliability",
@@ -576,47 +465,37 @@ def _add_qos_args(p: argparse.ArgumentParser, depth: int = 10) -> None:
         help="override the durability (default: match the publishers)",
     )
     p.add_argument(
-        "--qos-depth", type=_count(1), default=depth, help=f"queue depth (default {depth})"
+        "--qos-depth", type=int_type(1), default=depth, help=f"queue depth (default {depth})"
     )
+
+
+def _add_spin_time(p: argparse.ArgumentParser, help_text: str) -> None:
+    p.add_argument("--spin-time", type=positive_float, default=3.0, help=help_text)
 
 
 def build_parser() -> argparse.ArgumentParser:
     """The ``visforce topic`` argument parser."""
-    parser = argparse.ArgumentParser(
-        prog="visforce topic", description="List, inspect, echo, time and publish topics."
-    )
-    sub = parser.add_subparsers(dest="verb", metavar="VERB")
+    parser, sub = verb_parser(PROG, "List, inspect, echo, time and publish topics.")
 
-    p = sub.add_parser("list", help="list the topics on the graph")
+    p = add_verb(sub, "list", cmd_list, "list the topics on the graph")
     p.add_argument("-t", "--show-types", action="store_true", help="also print the types")
     p.add_argument("-c", "--count-topics", action="store_true", help="only print how many")
     p.add_argument("-a", "--include-hidden-topics", action="store_true")
-    p.add_argument(
-        "--spin-time",
-        type=positive_float,
-        default=3.0,
-        help="longest discovery wait [s] (default 3; it ends earlier once the graph is stable)",
+    _add_spin_time(
+        p, "longest discovery wait [s] (default 3; it ends earlier once the graph is stable)"
     )
-    p.set_defaults(func=cmd_list)
 
-    p = sub.add_parser("info", help="type, publishers and subscribers of a topic")
+    p = add_verb(sub, "info", cmd_info, "type, publishers and subscribers of a topic")
     p.add_argument("topic")
     p.add_argument("-v", "--verbose", action="store_true", help="node names and QoS")
     p.add_argument("--timeout", type=positive_float, default=DEFAULT_TYPE_WAIT_S)
-    p.add_argument(
-        "--spin-time",
-        type=positive_float,
-        default=3.0,
-        help="longest wait for the endpoints to be discovered [s] (default 3)",
-    )
-    p.set_defaults(func=cmd_info)
+    _add_spin_time(p, "longest wait for the endpoints to be discovered [s] (default 3)")
 
-    p = sub.add_parser("type", help="print the type of a topic")
+    p = add_verb(sub, "type", cmd_type, "print the type of a topic")
     p.add_argument("topic")
     p.add_argument("--timeout", type=positive_float, default=DEFAULT_TYPE_WAIT_S)
-    p.set_defaults(func=cmd_type)
 
-    p = sub.add_parser("echo", help="print the messages of a topic as YAML (or CSV)")
+    p = add_verb(sub, "echo", cmd_echo, "print the messages of a topic as YAML (or CSV)")
     p.add_argument("topic", help="topic name, e.g. /chatter")
     p.add_argument("message_type", nargs="?", help="e.g. std_msgs/msg/String (default: graph)")
     p.add_argument("--once", action="store_true", help="print one message and exit")
@@ -631,7 +510,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "-l",
         "--truncate-length",
-        type=_count(0),
+        type=int_type(0),
         default=msgutil.DEFAULT_TRUNCATE_LENGTH,
         help=f"truncate arrays/strings after this many items (default "
         f"{msgutil.DEFAULT_TRUNCATE_LENGTH})",
@@ -643,13 +522,12 @@ def build_parser() -> argparse.ArgumentParser:
         f"topic to appear, default {DEFAULT_TYPE_WAIT_S:g} s)",
     )
     _add_qos_args(p)
-    p.set_defaults(func=cmd_echo)
 
-    p = sub.add_parser("hz", help="print the receive rate of a topic every second")
+    p = add_verb(sub, "hz", cmd_hz, "print the receive rate of a topic every second")
     p.add_argument("topic")
     p.add_argument("message_type", nargs="?", help="default: from the graph")
     p.add_argument(
-        "-w", "--window", type=_count(2), default=10000, help="messages in the statistics"
+        "-w", "--window", type=int_type(2), default=10000, help="messages in the statistics"
     )
     p.add_argument(
         "--duration",
@@ -662,9 +540,8 @@ def build_parser() -> argparse.ArgumentParser:
         help="wait for the topic to appear, and with --duration for its first message [s]",
     )
     _add_qos_args(p, depth=100)
-    p.set_defaults(func=cmd_hz)
 
-    p = sub.add_parser("pub", help="publish a message given as YAML")
+    p = add_verb(sub, "pub", cmd_pub, "publish a message given as YAML")
     p.add_argument("topic")
     p.add_argument("message_type", help="e.g. std_msgs/msg/String")
     p.add_argument(
@@ -672,12 +549,12 @@ def build_parser() -> argparse.ArgumentParser:
     )
     group = p.add_mutually_exclusive_group()
     group.add_argument("--once", action="store_true", help="publish one message and exit")
-    group.add_argument("-t", "--times", type=_count(1), help="publish this many then exit")
+    group.add_argument("-t", "--times", type=int_type(1), help="publish this many then exit")
     p.add_argument("-r", "--rate", type=positive_float, default=1.0, help="[Hz] (default 1)")
     p.add_argument(
         "-w",
         "--wait-matching-subscriptions",
-        type=_count(0),
+        type=int_type(0),
         help="wait for this many subscribers first (default 1 with --once/--times, else 0)",
     )
     p.add_argument("--timeout", type=positive_float, help="longest wait for subscribers [s]")
@@ -686,29 +563,9 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--qos-reliability", choices=["reliable", "best_effort"])
     p.add_argument("--qos-durability", choices=["volatile", "transient_local"])
-    p.set_defaults(func=cmd_pub)
     return parser
-
-
-def run_verb(prog: str, parser: argparse.ArgumentParser, argv: list[str]) -> int:
-    """Parse ``argv`` and run the chosen verb, mapping errors to messages and exit codes."""
-    args = parser.parse_args(argv)
-    if getattr(args, "func", None) is None:
-        parser.print_help(sys.stderr)
-        return 2
-    try:
-        return int(args.func(args) or 0)
-    except (CliError, msgutil.MsgUtilError) as exc:
-        print(f"{prog} {args.verb}: error: {exc}", file=sys.stderr)
-        return 1
-    except KeyboardInterrupt:
-        return 0
-    except BrokenPipeError:  # e.g. `visforce topic echo /x | head -3`
-        with contextlib.suppress(Exception):
-            os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
-        return 0
 
 
 def main(argv: list[str]) -> int:
     """Entry point of ``visforce topic``."""
-    return run_verb("visforce topic", build_parser(), argv)
+    return run_verb(PROG, build_parser(), argv, ERRORS)
