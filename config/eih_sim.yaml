@@ -1,7 +1,9 @@
 # visforce_sim eih_sim: the eye-in-hand station of Gans et al. (SIPVS), a Staubli TX90 with a
 # wrist camera over a planar ArUco target, simulated in MuJoCo. Every value is a ROS parameter
 # of the node `sim` in the namespace /eih (run it with `-r __ns:=/eih`); ranges are enforced
-# by the node.
+# by the node. The station's parameters are EyeInHandConfig's table (visforce_sim.eyeinhand):
+# those not set here (velocity_limits, goal_position, target.*, ...) keep its defaults, listed
+# with their ranges and units in docs/PARAMETERS.md.
 /eih/sim:
   ros__parameters:
     clock_mode: lockstep          # lockstep | realtime

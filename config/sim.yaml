@@ -1,5 +1,8 @@
 # visforce_sim: the constrained-robot station (Dean-Leon et al. section X), simulated in MuJoCo.
-# Every value is a ROS parameter of the `sim` node; ranges are enforced by the node.
+# Every value is a ROS parameter of the `sim` node; ranges are enforced by the node. The
+# station's parameters are StationConfig's table (visforce_sim.station): those not set here
+# (tau_limit, payload_kg, lugre.sigma0, jr3.force_limit, camera.alpha_s, ...) keep its defaults,
+# listed with their ranges and units in docs/PARAMETERS.md.
 sim:
   ros__parameters:
     clock_mode: lockstep          # lockstep | realtime

@@ -27,28 +27,42 @@ after a solve, ``JointMapper.J @ q_dot`` gives it at the solve's q without a sec
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 
 import numpy as np
 
+from visforce_runtime.spec import P, specified
 
-@dataclass(frozen=True)
+#: Damping and joint-limit handling of the camera-twist to joint-velocity map
+MAPPER_SPEC = (
+    P(
+        "manipulability_threshold",
+        0.02,
+        "damped least squares below this manipulability sqrt(det J J^T)",
+        0.0,
+        10.0,
+    ),
+    P("max_damping", 0.05, "DLS damping lambda at zero manipulability", 0.0, 10.0),
+    P(
+        "limit_margin_rad",
+        0.02,
+        "freeze: a joint this close to a range end is not driven further",
+        0.0,
+        1.0,
+        unit="rad",
+    ),
+)
+
+
+@specified(MAPPER_SPEC)
 class MapperConfig:
-    """Attributes:
-    manipulability_threshold: below this sqrt(det J J^T) the damping grows.
-    max_damping: lambda at zero manipulability.
-    limit_margin_rad: a joint this close to a range end is not driven further.
-    """
-
-    manipulability_threshold: float = 0.02
-    max_damping: float = 0.05
-    limit_margin_rad: float = 0.02
+    """Damping and joint-limit handling: the fields, defaults and ranges are
+    :data:`MAPPER_SPEC`."""
 
     def validate(self) -> None:
-        for name in ("manipulability_threshold", "max_damping", "limit_margin_rad"):
-            v = getattr(self, name)
-            if not (isinstance(v, int | float) and math.isfinite(v) and v >= 0.0):
-                raise ValueError(f"{name}: {v!r} must be a finite number >= 0")
+        """Raise ValueError naming the first malformed or out-of-range field."""
+        for p in self.SPEC:  # the table's types
+            p.coerce(getattr(self, p.name))
+        self.check_ranges()
 
 
 class JointMapper:

@@ -57,7 +57,9 @@ run the joint to its stop and then halts the whole arm (zero velocity, logged) u
 it has left), as the TX90's controller faults at a soft limit (Gans et al., section 6: "the
 IBVS experiment stops ... because the robot arm hits its joint limit").
 The robot description (``robot_description_file``, default the simulator's TX90 MJCF) is
-loaded with Pinocchio; ``camera_frame`` names the optical frame in it.
+loaded with Pinocchio; ``camera_frame`` names the optical frame in it. The mapper's
+parameters (``manipulability_threshold``, ``max_damping``, ``limit_margin_rad``) are
+:class:`~visforce_control.arm.MapperConfig`'s table (``MAPPER_SPEC``).
 """
 
 from __future__ import annotations
@@ -95,7 +97,12 @@ ABSENT_WAIT_S = 0.05  # lockstep: wall wait for a frame's twist while the servo 
 RESYNC_NS = 50_000_000  # lockstep: the sim stepping alone resumes on answers this recent
 
 PARAMS = [
-    P("clock_mode", "lockstep", "lockstep or realtime", choices=("lockstep", "realtime")),
+    P(
+        "clock_mode",
+        "lockstep",
+        "lockstep (answer each state once its frames' twists are in) or realtime (at once)",
+        choices=("lockstep", "realtime"),
+    ),
     P("joint_names", JOINTS, "the arm's joints, in command order", length=6),
     P(
         "robot_description_file",
@@ -104,26 +111,33 @@ PARAMS = [
         read_only=True,
     ),
     P("camera_frame", "camera_optical", "the camera's optical frame in the description"),
-    P("velocity_limit", TX90_SPEED, "joint velocity limits [rad/s]", 1e-3, 100.0, length=6),
-    P("servo_delay_s", 0.035, "lockstep: a frame's twist applies this long after capture [s]",
-      0.0, 1.0),  # fmt: skip
-    P("sync_timeout_s", 2.0, "lockstep: wall wait for a missing twist [s]", 0.01, 60.0),
-    P("twist_timeout_s", 0.2, "realtime: a twist older than this commands zero [s]", 0.01, 10.0),
     P(
-        "manipulability_threshold",
-        MapperConfig().manipulability_threshold,
-        "damped least squares below this manipulability",
-        0.0,
-        10.0,
+        "velocity_limit",
+        TX90_SPEED,
+        "joint velocity limits (the solution is scaled down to them)",
+        1e-3,
+        100.0,
+        length=6,
+        unit="rad/s",
     ),
-    P("max_damping", MapperConfig().max_damping, "DLS damping at a singularity", 0.0, 10.0),
     P(
-        "limit_margin_rad",
-        MapperConfig().limit_margin_rad,
-        "freeze: a joint this close to a range end is not driven further [rad]",
+        "servo_delay_s",
+        0.035,
+        "lockstep: a frame's twist applies this long after capture",
         0.0,
         1.0,
+        unit="s",
     ),
+    P("sync_timeout_s", 2.0, "lockstep: wall wait for a missing twist", 0.01, 60.0, unit="s"),
+    P(
+        "twist_timeout_s",
+        0.2,
+        "realtime: a twist older than this commands zero",
+        0.01,
+        10.0,
+        unit="s",
+    ),
+    *MapperConfig.params(),
     P(
         "joint_limit_policy",
         "freeze",
@@ -134,9 +148,10 @@ PARAMS = [
     P(
         "limit_tolerance_rad",
         1e-3,
-        "stop: a joint this close to a range end has hit it [rad]",
+        "stop: a joint this close to a range end has hit it",
         1e-6,
         0.1,
+        unit="rad",
     ),
 ]
 

@@ -25,9 +25,12 @@ The law (``method``: ibvs | pbvs | vs25d | sipvs) and every gain are parameters,
 at run time (``visforce param set /eih/servo method pbvs``); each law has its own gains
 (``sipvs.k``, ``pbvs.k``, ...), so a switch takes the new law's set. The goal comes from
 ``goal_file`` (YAML ``{ids: [...], u: [...], v: [...]}``, written by a teach) or from
-``servo/teach_goal``. With fewer than ``min_points`` of the goal's points tracked the node
-commands a zero twist (the arm holds) and says why in ``servo/state``; it resumes when they
-return.
+``servo/teach_goal``. The law's parameters are
+:class:`~visforce_control.servo.session.ServoConfig`'s table (``SERVO_SPEC``): its fields as
+they are, the gains once per law, and ``use_ids`` with ``[-1]`` for "all" (a ROS array
+parameter cannot default to empty). With fewer than ``min_points`` of the goal's points
+tracked the node commands a zero twist (the arm holds) and says why in ``servo/state``; it
+resumes when they return.
 
 Bad input (each rejection is logged, at most once a second per field, and counted in
 ``self.rejected`` by ``"<topic>.<field>"``; nothing rejected reaches the law's integrators):
@@ -59,6 +62,7 @@ Bad input (each rejection is logged, at most once a second per field, and counte
 from __future__ import annotations
 
 import bisect
+import dataclasses
 import math
 from pathlib import Path
 from typing import Any
@@ -73,7 +77,7 @@ from std_msgs.msg import Header
 from std_srvs.srv import Trigger
 
 from visforce_control.arm import StampGuard
-from visforce_control.servo.session import IBVS_DEPTHS, METHODS, ServoConfig, ServoSession
+from visforce_control.servo.session import ServoConfig, ServoSession
 from visforce_msgs.msg import EyeInHandGroundTruth, ImageFeatures, VisualServoState
 from visforce_runtime.node_main import run_node
 from visforce_runtime.params import P, declare
@@ -88,7 +92,6 @@ PIXEL_SLACK = 2.0  # [px] a tracked point this far outside the image is not real
 STATUSES = (ImageFeatures.TRACKING, ImageFeatures.LOST, ImageFeatures.ERROR)
 FRAME_WINDOW_NS = NS // 5  # a frame after a gap is the run's when this near its measured time
 
-_D = ServoConfig()
 #: each law keeps its own gains (``<method>.k`` ...), so a switch of ``method`` at run time
 #: takes that law's tuned set; the adaptation gains belong to the laws that adapt
 GAIN_KEYS = {
@@ -97,48 +100,37 @@ GAIN_KEYS = {
     "vs25d": ("k", "k_xi", "k_v"),
     "sipvs": ("k", "k_xi", "k_v", "gamma_theta", "gamma_d"),
 }
-_GAIN_DOC = {
-    "k": ("the law's gain (k of eq. 24, lambda of the baselines) [1/s]", 1e-3, 100.0),
-    "k_xi": ("backstepping gain k_xi of eq. (28) [1/s]", 1e-3, 1000.0),
-    "k_v": ("backstepping gain k_v of eq. (28); SIPVS: k_v < 1/k, eq. (33)", 0.0, 100.0),
-    "gamma_theta": ("adaptation gain Gamma of eq. (30) (IBVS: ibvs_depth adaptive)", 0.0, 1e3),
-    "gamma_d": ("adaptation gain gamma of eq. (31)", 0.0, 1000.0),
-}
+_SPEC = {p.name: p for p in ServoConfig.params()}
+#: ServoConfig's fields that are parameters as they are (the gains are per law, ``use_ids``
+#: has its own form: a ROS array parameter cannot default to empty)
+COMMON_KEYS = [n for n in _SPEC if n not in {g for gains in GAIN_KEYS.values() for g in gains}]
+_USE_IDS = P(
+    "use_ids",
+    [-1],
+    "IBVS and SIPVS use only these goal points ([-1]: all); the image term sums over them, so "
+    "their number sets the gains",
+    -1,
+    100000,
+)
 PARAMS = [
-    P("method", _D.method, "the law: ibvs, pbvs, vs25d or sipvs", choices=METHODS),
-    P(
-        "ibvs_depth",
-        _D.ibvs_depth,
-        "IBVS depths: true (the simulator's), desired (z* = d_star) or adaptive (eq. 30)",
-        choices=IBVS_DEPTHS,
-    ),
+    _SPEC["method"],
+    _SPEC["ibvs_depth"],
     *(
-        P(f"{m}.{g}", getattr(_D, g), f"{m}: {_GAIN_DOC[g][0]}", *_GAIN_DOC[g][1:])
+        dataclasses.replace(_SPEC[g], name=f"{m}.{g}", description=f"{m}: {_SPEC[g].description}")
         for m, gains in GAIN_KEYS.items()
         for g in gains
     ),
-    P("d_star", _D.d_star, "known goal depth d* for PBVS, 2.5D VS, IBVS desired [m]", 1e-3, 100.0),
-    P("theta0", _D.theta0, "initial estimates theta_j = 1/z_j* [1/m]", 1e-3, 1000.0),
-    P("d_star0", _D.d_star0, "initial estimate of d* (SIPVS) [m]", 1e-3, 100.0),
-    P("min_points", _D.min_points, "fewer tracked goal points: hold the arm", 4, 1000),
-    P(
-        "use_ids",
-        [-1],
-        "IBVS and SIPVS use only these goal points ([-1]: all); the image term sums over "
-        "them, so their number sets the gains",
-        -1,
-        100000,
+    *(
+        _USE_IDS if k == "use_ids" else _SPEC[k]
+        for k in COMMON_KEYS
+        if k not in ("method", "ibvs_depth")
     ),
-    P(
-        "homography_all_points",
-        _D.homography_all_points,
-        "fit the homography to every tracked goal point, not only use_ids",
-    ),
-    P("max_speed_m_s", _D.max_speed_m_s, "bound on the commanded |v| [m/s]", 1e-3, 10.0),
-    P("max_rate_rad_s", _D.max_rate_rad_s, "bound on the commanded |omega| [rad/s]", 1e-3, 20.0),
-    P("max_gap_s", _D.max_gap_s, "a frame gap longer than this restarts the law [s]", 1e-3, 10.0),
     P("goal_file", "", "goal features YAML (ids, u, v); empty: teach with servo/teach_goal"),
-    P("save_goal_file", "", "servo/teach_goal also writes the taught goal here (YAML)"),
+    P(
+        "save_goal_file",
+        "",
+        "servo/teach_goal also writes the taught goal here (YAML); empty: it does not",
+    ),
     P(
         "teach_first_frame",
         False,
@@ -147,7 +139,6 @@ PARAMS = [
     ),
     P("frame_id", "camera_optical", "header.frame_id of the twist (the camera frame)"),
 ]
-COMMON_KEYS = [f for f in ServoConfig.__dataclass_fields__ if f != "RANGES" and f not in _GAIN_DOC]
 
 
 def _ns(stamp: Any) -> int:

@@ -15,60 +15,72 @@ at its centre, (319.5, 239.5).
 
 The one place this model lives: the plant (``visforce_sim.camera`` realises it as a MuJoCo
 pinhole camera) and the trajectory designer (``visforce_control.trajectory``) both import it.
-Nothing here imports rclpy or a simulator.
+Nothing here imports rclpy or a simulator (:mod:`visforce_runtime.spec` is ROS-free).
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 
 import numpy as np
 
+from visforce_runtime.spec import P, specified
 
-@dataclass(frozen=True)
+#: Eq. (7) parameters (section X) plus the image format of the simulated camera
+CAMERA_SPEC = (
+    P("alpha_s", 79729.0, "alpha_s of eq. (7), the image scale (> 0)", 0.0, 1e8, unit="px/m"),
+    P(
+        "h",
+        -0.006,
+        "h of eq. (7), non-zero (alpha_h = alpha_s h < 0: the image is rotated by pi, not "
+        "mirrored)",
+        -1.0,
+        1.0,
+        unit="m",
+    ),
+    P("theta", math.pi / 2, "image rotation theta of eq. (7)", -6.3, 6.3, unit="rad"),
+    P(
+        "O_vb",
+        (0.257, 0.017),
+        "O_vb of eq. (7), base-plane offset",
+        -10.0,
+        10.0,
+        length=2,
+        unit="m",
+    ),
+    P("O_si", (347.0, 266.0), "O_si of eq. (7), image offset", -1e5, 1e5, length=2, unit="px"),
+    P("width", 640, "image width", 16, 4096, unit="px"),
+    P("height", 480, "image height", 16, 4096, unit="px"),
+    P(
+        "fovy_deg",
+        45.0,
+        "vertical field of view of the MuJoCo camera; it sets the focal length and hence the "
+        "camera height (45 deg: f = 579.4 px, H = 1.211 m). Any value gives the same eq. (7) "
+        "on the marker plane; perspective off the plane changes with it",
+        1.0,
+        150.0,
+        unit="deg",
+    ),
+)
+
+
+@specified(CAMERA_SPEC)
 class CameraParams:
-    """Eq. (7) parameters (section X) plus the image format of the simulated camera.
-
-    Attributes:
-        alpha_s: [px/m] alpha_s, 79729.
-        h: [m] h, -0.006 (alpha_h = alpha_s h < 0: the image is rotated by pi, not mirrored).
-        theta: [rad] image rotation theta, pi/2.
-        O_vb: [m] (2,) O_vb, [0.257, 0.017].
-        O_si: [px] (2,) O_si, [347, 266].
-        width, height: [px] image size, 640 x 480.
-        fovy_deg: [deg] vertical field of view of the MuJoCo camera; it sets the focal length
-            and hence the camera height (45 deg: f = 579.4 px, H = 1.211 m). Any value gives
-            the same eq. (7) on the marker plane; perspective off the plane changes with it.
-    """
-
-    alpha_s: float = 79729.0
-    h: float = -0.006
-    theta: float = math.pi / 2
-    O_vb: tuple[float, float] = (0.257, 0.017)
-    O_si: tuple[float, float] = (347.0, 266.0)
-    width: int = 640
-    height: int = 480
-    fovy_deg: float = 45.0
+    """Eq. (7) parameters (section X) plus the image format of the simulated camera: the
+    fields, defaults, ranges and units are :data:`CAMERA_SPEC` (alpha_s = 79729 px/m,
+    h = -0.006 m, theta = pi/2, O_vb = [0.257, 0.017] m, O_si = [347, 266] px, 640 x 480,
+    fovy 45 deg)."""
 
     def validate(self, prefix: str = "camera") -> None:
-        """Raise ValueError naming the first out-of-range field."""
-        if not (math.isfinite(self.alpha_s) and self.alpha_s > 0):
-            raise ValueError(f"{prefix}.alpha_s must be finite and > 0, got {self.alpha_s!r}")
-        if not (math.isfinite(self.h) and self.h != 0):
-            raise ValueError(f"{prefix}.h must be finite and non-zero, got {self.h!r}")
-        if not math.isfinite(self.theta):
-            raise ValueError(f"{prefix}.theta must be finite, got {self.theta!r}")
-        for key in ("O_vb", "O_si"):
-            v = getattr(self, key)
-            if len(v) != 2 or not all(math.isfinite(x) for x in v):
-                raise ValueError(f"{prefix}.{key} must be 2 finite numbers, got {v!r}")
-        for key in ("width", "height"):
-            v = getattr(self, key)
-            if not (isinstance(v, int) and 16 <= v <= 4096):
-                raise ValueError(f"{prefix}.{key} must be an integer in [16, 4096], got {v!r}")
-        if not (1.0 <= self.fovy_deg <= 150.0):
-            raise ValueError(f"{prefix}.fovy_deg must be in [1, 150] deg, got {self.fovy_deg!r}")
+        """Raise ValueError naming the first malformed or out-of-range field (``prefix.name``)."""
+        pre = f"{prefix}." if prefix else ""
+        for p in self.SPEC:  # the table's types (an int width, numbers, ...)
+            p.renamed(pre + p.name).coerce(getattr(self, p.name))
+        self.check_ranges(pre)
+        if not self.alpha_s > 0:
+            raise ValueError(f"{pre}alpha_s must be finite and > 0, got {self.alpha_s!r}")
+        if self.h == 0:
+            raise ValueError(f"{pre}h must be finite and non-zero, got {self.h!r}")
 
     @property
     def alpha_h(self) -> float:

@@ -106,6 +106,11 @@ class P:
             if not isinstance(value, list | tuple) and not hasattr(value, "tolist"):
                 raise SpecError(f"{self.name}: expected an array, got {value!r}")
             items = list(value.tolist() if hasattr(value, "tolist") else value)
+            for kind, what in ((str, "strings"), (bool, "true or false")):
+                if d and all(isinstance(x, kind) for x in d):  # a string or bool array
+                    if not all(isinstance(x, kind) for x in items):
+                        raise SpecError(f"{self.name}: expected {what}, got {value!r}")
+                    return tuple(items)
             floats = bool(d) and all(isinstance(x, float) for x in d)
             out = []
             for x in items:
@@ -313,5 +318,9 @@ def markdown_table(params: Iterable[P]) -> str:
         if p.read_only:
             rng = (rng + " " if rng else "") + "(read-only)"
         desc = p.description.replace("|", "\\|")
-        rows.append(f"| `{p.name}` | `{_fmt(p.default)}` | {rng} | {p.unit} | {desc} |")
+        if type(p.default).__name__ == "Type":  # rclpy's Parameter.Type: a type, no value
+            default = f"unset ({p.default.name.lower().replace('_', ' ')})"
+        else:
+            default = f"`{_fmt(p.default)}`"
+        rows.append(f"| `{p.name}` | {default} | {rng} | {p.unit} | {desc} |")
     return "\n".join(rows) + "\n"

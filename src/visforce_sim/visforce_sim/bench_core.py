@@ -21,7 +21,7 @@ def bench_step(n: int = 5000) -> dict[str, float]:
     st = Station(StationConfig())
     out = {}
     for label, q0, F in (
-        ("free", None, np.zeros(2)),
+        ("free", (0.9, 2.2), np.zeros(2)),  # elbow up, the tip off the wall's end
         ("contact", _ik(st.wall.x_w + 5e-4, -0.19), np.array([-5.0, 0.0])),
     ):
         st.reset(q0=q0)

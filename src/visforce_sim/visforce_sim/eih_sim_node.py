@@ -31,6 +31,14 @@ Start pose (``start_from``): ``pose_error`` puts the camera at ``initial_pose_er
 u phi (rad)] from the goal (the paper's e_p, eq. 11: the current camera's pose in the goal
 frame), solved by inverse kinematics on the goal configuration's branch; ``q`` starts at
 ``initial_q``.
+
+Parameters (``PARAMS``): the clocks, start and camera pipeline of every station's node
+(:data:`visforce_sim.sim_node.COMMON_PARAMS`), ``start_from`` and ``initial_pose_error``,
+and the station's own: every field of :class:`~visforce_sim.eyeinhand.EyeInHandConfig` from
+its one table (``EyeInHandConfig.params()``: ``acceleration_limits``, ``goal_position``, ...,
+nested ones dotted: ``camera.focal_px``, ``target.*``); its ``dt`` must be the node's fixed
+1 ms step, and the node renders when ``render`` and ``camera.enabled`` (both only at start)
+hold. Station settings set live must form a valid config and apply at the next ``sim/reset``.
 """
 
 from __future__ import annotations
@@ -54,19 +62,27 @@ from visforce_sim.eyeinhand import (
     EyeInHandConfig,
     EyeInHandStation,
     IKError,
-    TargetParams,
     rotvec_from_matrix,
 )
 from visforce_sim.render_process import ProcessRenderer
-from visforce_sim.sim_node import COMMON_PARAMS, NS_PER_STEP, RESYNC_WINDOW_NS, SimNode
+from visforce_sim.sim_node import (
+    COMMON_PARAMS,
+    NS_PER_STEP,
+    RESTART_ONLY,
+    RESYNC_WINDOW_NS,
+    SimNode,
+    fixed_dt,
+)
 from visforce_sim.watchdog import Watchdog, WatchdogConfig
 
 #: the paper's section-6 start (Gans et al., SIPVS, section 6): [-250, -200, -100] mm and
 #: u phi = [0.5749, 0.0859, 1.0954] rad
 EXPERIMENT_ERROR = [-0.25, -0.2, -0.1, 0.5749, 0.0859, 1.0954]
-_DEFAULT = EyeInHandConfig()
-_TARGET = TargetParams()
-
+#: the station's parameters: EyeInHandConfig's whole table (nested ones dotted,
+#: ``target.size``). ``dt`` must be the node's fixed 1 ms step (NS_PER_STEP); ``render``
+#: (only at start) and ``camera.enabled`` both must hold for the node to render.
+STATION_PARAMS = EyeInHandConfig.params()
+#: the eye-in-hand station's node: the common ones, the start pose, then the station's
 PARAMS = [
     *COMMON_PARAMS,
     P(
@@ -78,56 +94,14 @@ PARAMS = [
     P(
         "initial_pose_error",
         EXPERIMENT_ERROR,
-        "start camera pose in the goal frame, [x (m), u phi (rad)] (eq. 11's e_p)",
+        "start camera pose in the goal frame, [x, u phi] (eq. 11's e_p)",
         -3.2,
         3.2,
         length=6,
+        unit="m, rad",
     ),
-    P(
-        "initial_q",
-        list(_DEFAULT.initial_q),
-        "start joint positions when start_from = q [rad]",
-        -6.3,
-        6.3,
-        length=6,
-    ),
-    P(
-        "acceleration_limits",
-        list(_DEFAULT.acceleration_limits),
-        "joint acceleration limits of the drive [rad/s^2]",
-        0.01,
-        1000.0,
-        length=6,
-    ),
-    P(
-        "velocity_limits",
-        list(_DEFAULT.velocity_limits),
-        "joint velocity limits of the drive [rad/s] (the TX90 datasheet's)",
-        0.01,
-        20.0,
-        length=6,
-    ),
-    P("camera.focal_px", _DEFAULT.camera.focal_px, "focal length f [px]", 50.0, 4000.0),
-    P(
-        "target.position",
-        list(_TARGET.position),
-        "centre of the target's printed face in the world [m]",
-        -5.0,
-        5.0,
-        length=3,
-    ),
-    P(
-        "target.rotvec",
-        list(_TARGET.rotvec),
-        "rotation vector of the target frame in the world [rad]",
-        -6.3,
-        6.3,
-        length=3,
-    ),
-    P("target.size", _TARGET.size, "side of the square target plate [m]", 0.02, 2.0),
-    P("target.marker_size", _TARGET.marker_size, "side of each ArUco marker [m]", 0.002, 0.9),
+    *STATION_PARAMS,
 ]
-_CORE_KEYS = ("acceleration_limits", "velocity_limits", "camera.focal_px", "target.")
 
 _joint_state, _header = builder(JointState), builder(Header)
 _gt = builder(EyeInHandGroundTruth)
@@ -137,6 +111,7 @@ class EyeInHandSimNode(SimNode):
     """The eye-in-hand station's node (see the module doc)."""
 
     PARAMS = PARAMS
+    RESTART_ONLY = RESTART_ONLY | {"render"}
     NODE_NAME = "sim"
 
     def __init__(self, **kwargs: Any) -> None:
@@ -179,21 +154,26 @@ class EyeInHandSimNode(SimNode):
         return f"TX90 eye-in-hand, {where}, d* = {self.station.d_star:.3f} m"
 
     def _station_config(self, values: dict[str, Any]) -> dict[str, Any]:
-        cfg = {
-            k: v
-            for k, v in values.items()
-            if any(k == c or (c.endswith(".") and k.startswith(c)) for c in _CORE_KEYS)
-        }
-        cfg["render"] = bool(values["camera.enabled"])
+        """The core's config dict (flat, dotted): STATION_PARAMS, ``initial_q`` only when the
+        start is ``q`` (a pose-error start is solved from the goal), ``render`` only with
+        ``camera.enabled``."""
+        fixed_dt(values)
+        cfg = {p.name: values[p.name] for p in STATION_PARAMS if p.name != "initial_q"}
+        if values["start_from"] == "q":
+            cfg["initial_q"] = values["initial_q"]
+        cfg["render"] = bool(values["render"] and values["camera.enabled"])
         return cfg
 
+    def _camera_on(self) -> bool:
+        return bool(self.p["camera.enabled"] and self.p["render"])
+
     def _check_config(self, cfg: dict[str, Any]) -> None:
-        EyeInHandConfig.from_dict(cfg)
+        EyeInHandConfig.from_params(cfg)
 
     def _make_station(self) -> None:
         cfg = self._station_config(self.p)
         self._station_cfg = cfg
-        station = EyeInHandStation(EyeInHandConfig.from_dict(cfg))
+        station = EyeInHandStation(EyeInHandConfig.from_params(cfg))
         self._start_error = None
         if self.p["start_from"] == "pose_error":
             e = np.asarray(self.p["initial_pose_error"], float)

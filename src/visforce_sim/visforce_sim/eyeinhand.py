@@ -73,7 +73,7 @@ import os
 import tempfile
 import xml.etree.ElementTree as ET
 from collections.abc import Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -81,12 +81,16 @@ import mujoco
 import numpy as np
 
 from visforce_models.model import model_path
+from visforce_runtime.spec import P, specified
 
 from .camera import camera_info_fields
 from .station import _coerce, _nest, config_to_dict
 
 __all__ = [
     "ACCELERATION_LIMITS",
+    "EYEINHAND_SPEC",
+    "PINHOLE_SPEC",
+    "TARGET_SPEC",
     "CAMERA_NAME",
     "GOAL_Q",
     "JOINT_NAMES",
@@ -181,32 +185,34 @@ def _mat2quat(R: np.ndarray) -> np.ndarray:
 
 
 # ---------------------------------------------------------------------------------- config
-def _finite(v: Any, n: int) -> bool:
-    return len(v) == n and all(math.isfinite(x) for x in v)
+#: Intrinsics of the wrist camera (square pixels, principal point at the image centre)
+PINHOLE_SPEC = (
+    P("width", 640, "image width", 16, 4096, unit="px"),
+    P("height", 480, "image height", 16, 4096, unit="px"),
+    P(
+        "focal_px",
+        400.0,
+        "focal length f; the vertical field of view 2 atan((H / 2) / f) must be in [1, 150] "
+        "deg (400: 61.93 deg vertical, 77.3 deg horizontal)",
+        50.0,
+        4000.0,
+        unit="px",
+    ),
+)
 
 
-@dataclass(frozen=True)
+@specified(PINHOLE_SPEC)
 class PinholeParams:
-    """Intrinsics of the wrist camera (square pixels, principal point at the image centre).
-
-    Attributes:
-        width, height: [px] image size (640 x 480).
-        focal_px: [px] focal length f (400: the vertical fovy is 2 atan(240 / 400) = 61.93
-            deg, the horizontal 77.3 deg).
-    """
-
-    width: int = 640
-    height: int = 480
-    focal_px: float = 400.0
+    """Intrinsics of the wrist camera (square pixels, principal point at the image centre):
+    the fields, defaults, ranges and units are :data:`PINHOLE_SPEC`."""
 
     def validate(self, prefix: str = "camera") -> None:
         """Raise ValueError naming the first out-of-range field."""
-        for key in ("width", "height"):
-            v = getattr(self, key)
-            if not (isinstance(v, int) and 16 <= v <= 4096):
-                raise ValueError(f"{prefix}.{key} must be an integer in [16, 4096], got {v!r}")
+        for p in self.SPEC:  # the table's types
+            p.renamed(f"{prefix}.{p.name}").coerce(getattr(self, p.name))
+        self.check_ranges(f"{prefix}.")
         fovy = 2.0 * math.degrees(math.atan(0.5 * self.height / self.focal_px))
-        if not (math.isfinite(self.focal_px) and 1.0 <= fovy <= 150.0 and self.focal_px > 0):
+        if not 1.0 <= fovy <= 150.0:
             raise ValueError(
                 f"{prefix}.focal_px must give a vertical field of view in [1, 150] deg, "
                 f"got {self.focal_px!r}"
@@ -230,101 +236,136 @@ class PinholeParams:
         return np.array([[f, 0.0, cx], [0.0, f, cy], [0.0, 0.0, 1.0]])
 
 
-@dataclass(frozen=True)
+#: The planar target: pose in the world and size (see the module doc for its frame)
+TARGET_SPEC = (
+    P(
+        "position",
+        (0.60, -0.19, 0.005),
+        "centre of the target's printed face in the world",
+        -5.0,
+        5.0,
+        length=3,
+        unit="m",
+    ),
+    P(
+        "rotvec",
+        (0.0, 0.0, math.radians(-150.0)),
+        "rotation vector of the target frame in the world (x printed right, y printed up, z "
+        "out of the face)",
+        -6.3,
+        6.3,
+        length=3,
+        unit="rad",
+    ),
+    P("size", 0.2, "side of the square target plate", 0.02, 2.0, unit="m"),
+    P(
+        "marker_size",
+        0.07,
+        "side of each ArUco marker (its black border included), in [0.1, 0.45] x size; "
+        "rounded to the texture's bit grid (TargetLayout.marker_side)",
+        0.002,
+        0.9,
+        unit="m",
+    ),
+)
+
+
+@specified(TARGET_SPEC)
 class TargetParams:
-    """The planar target: pose in the world and size (see the module doc for its frame).
-
-    Attributes:
-        position: [m] (3,) centre of the printed face in the world.
-        rotvec: [rad] (3,) rotation vector of the target frame in the world (x printed right,
-            y printed up, z out of the face).
-        size: [m] side of the square plate.
-        marker_size: [m] side of each marker (its black border included); rounded to the
-            texture's bit grid (see :class:`TargetLayout`, ``marker_side``).
-    """
-
-    position: tuple[float, float, float] = (0.60, -0.19, 0.005)
-    rotvec: tuple[float, float, float] = (0.0, 0.0, math.radians(-150.0))
-    size: float = 0.2
-    marker_size: float = 0.07
+    """The planar target: pose in the world and size (see the module doc for its frame):
+    the fields, defaults, ranges and units are :data:`TARGET_SPEC`."""
 
     def validate(self, prefix: str = "target") -> None:
         """Raise ValueError naming the first out-of-range field."""
-        for key in ("position", "rotvec"):
-            v = getattr(self, key)
-            if not _finite(v, 3):
-                raise ValueError(f"{prefix}.{key} must be 3 finite numbers, got {v!r}")
-        if not (math.isfinite(self.size) and 0.02 <= self.size <= 2.0):
-            raise ValueError(f"{prefix}.size must be in [0.02, 2] m, got {self.size!r}")
+        for p in self.SPEC:  # the table's types
+            p.renamed(f"{prefix}.{p.name}").coerce(getattr(self, p.name))
+        self.check_ranges(f"{prefix}.")
         hi = 0.45 * self.size  # a white margin of at least 5 % of a cell on every side
-        if not (math.isfinite(self.marker_size) and 0.1 * self.size <= self.marker_size <= hi):
+        if not 0.1 * self.size <= self.marker_size <= hi:
             raise ValueError(
                 f"{prefix}.marker_size must be in [0.1, 0.45] x size = [{0.1 * self.size:g}, "
                 f"{hi:g}] m, got {self.marker_size!r}"
             )
 
 
-@dataclass(frozen=True)
+#: Every parameter of the eye-in-hand station (the nested camera and target come from
+#: PINHOLE_SPEC and TARGET_SPEC)
+EYEINHAND_SPEC = (
+    P(
+        "model_path",
+        "",
+        "MJCF of the station (empty: the installed tx90_eyeinhand.xml)",
+        read_only=True,
+    ),
+    P("dt", 0.001, "control period = one step = the physics timestep", 1e-4, 0.01, unit="s"),
+    P(
+        "initial_q",
+        GOAL_Q,
+        "joint positions at start and reset (default: the default goal pose's configuration, "
+        "GOAL_Q; the sim node starts here with start_from q)",
+        -6.3,
+        6.3,
+        length=6,
+        unit="rad",
+    ),
+    P(
+        "velocity_limits",
+        VELOCITY_LIMITS,
+        "joint velocity limits of the drive (default: the TX90 datasheet's)",
+        0.01,
+        20.0,
+        length=6,
+        unit="rad/s",
+    ),
+    P(
+        "acceleration_limits",
+        ACCELERATION_LIMITS,
+        "joint acceleration limits of the drive (default 10: a choice, see ACCELERATION_LIMITS)",
+        0.01,
+        1000.0,
+        length=6,
+        unit="rad/s^2",
+    ),
+    P(
+        "goal_position",
+        (0.45, 0.0, 0.605),
+        "optical centre of the goal camera in the world",
+        -5.0,
+        5.0,
+        length=3,
+        unit="m",
+    ),
+    P(
+        "goal_rotvec",
+        (0.0, math.pi, 0.0),
+        "rotation vector of the goal camera's optical frame in the world (default: looking "
+        "straight down, image right = world -x)",
+        -6.3,
+        6.3,
+        length=3,
+        unit="rad",
+    ),
+    P(
+        "render",
+        True,
+        "a camera image is wanted (a node then starts a renderer; the core renders only when "
+        "asked, EyeInHandStation.render)",
+    ),
+)
+
+
+@specified(EYEINHAND_SPEC, nested={"camera": PinholeParams, "target": TargetParams})
 class EyeInHandConfig:
-    """Every parameter of the eye-in-hand station, with the documented defaults.
-
-    Attributes:
-        model_path: MJCF file; "" = the installed ``tx90_eyeinhand.xml``.
-        dt: [s] control period = one :meth:`EyeInHandStation.step` (= the physics timestep).
-        initial_q: [rad] (6,) joint positions at reset (default GOAL_Q: the default goal
-            pose's configuration).
-        velocity_limits: [rad/s] (6,) per joint (default: the datasheet's, VELOCITY_LIMITS).
-        acceleration_limits: [rad/s^2] (6,) per joint (default 10: a choice, see
-            ACCELERATION_LIMITS).
-        goal_position: [m] (3,) optical centre of the goal camera in the world.
-        goal_rotvec: [rad] (3,) rotation vector of the goal camera's optical frame in the
-            world (default (0, pi, 0): looking straight down, image right = world -x).
-        camera: intrinsics, :class:`PinholeParams`.
-        target: the target's pose and size, :class:`TargetParams`.
-        render: whether a camera image is wanted (a node then starts a renderer; the core
-            renders only when asked, :meth:`EyeInHandStation.render`).
-    """
-
-    model_path: str = ""
-    dt: float = 0.001
-    initial_q: tuple[float, ...] = GOAL_Q
-    velocity_limits: tuple[float, ...] = VELOCITY_LIMITS
-    acceleration_limits: tuple[float, ...] = ACCELERATION_LIMITS
-    goal_position: tuple[float, float, float] = (0.45, 0.0, 0.605)
-    goal_rotvec: tuple[float, float, float] = (0.0, math.pi, 0.0)
-    camera: PinholeParams = field(default_factory=PinholeParams)
-    target: TargetParams = field(default_factory=TargetParams)
-    render: bool = True
+    """Every parameter of the eye-in-hand station, with the documented defaults: the fields,
+    defaults, ranges and units are :data:`EYEINHAND_SPEC`, then the nested ``camera``
+    (:class:`PinholeParams`) and ``target`` (:class:`TargetParams`). ``params()`` gives them
+    as ROS parameters, nested ones dotted (``target.size``)."""
 
     def validate(self) -> None:
         """Raise ValueError naming the first malformed or out-of-range key."""
-        if not isinstance(self.model_path, str):
-            raise ValueError(f"model_path must be a string, got {self.model_path!r}")
-        if not (isinstance(self.dt, float | int) and math.isfinite(self.dt)):
-            raise ValueError(f"dt must be a number, got {self.dt!r}")
-        if not 1e-4 <= self.dt <= 0.01:
-            raise ValueError(f"dt must be in [1e-4, 0.01] s, got {self.dt!r}")
-        for key, n in (
-            ("initial_q", 6),
-            ("velocity_limits", 6),
-            ("acceleration_limits", 6),
-            ("goal_position", 3),
-            ("goal_rotvec", 3),
-        ):
-            v = getattr(self, key)
-            if not _finite(v, n):
-                raise ValueError(f"{key} must be {n} finite numbers, got {v!r}")
-        if not all(0.0 < x <= 20.0 for x in self.velocity_limits):
-            raise ValueError(
-                f"velocity_limits entries must be in (0, 20] rad/s, got {self.velocity_limits!r}"
-            )
-        if not all(0.0 < x <= 1000.0 for x in self.acceleration_limits):
-            raise ValueError(
-                "acceleration_limits entries must be in (0, 1000] rad/s^2, got "
-                f"{self.acceleration_limits!r}"
-            )
-        if not isinstance(self.render, bool):
-            raise ValueError(f"render must be a bool, got {self.render!r}")
+        for p in self.SPEC:  # the table's types
+            p.coerce(getattr(self, p.name))
+        self.check_ranges()
         self.camera.validate("camera")
         self.target.validate("target")
         R_wg = matrix_from_rotvec(self.goal_rotvec)

@@ -33,53 +33,58 @@ Nothing here imports rclpy.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 
 import numpy as np
 
+from visforce_runtime.spec import P, specified
 
-@dataclass(frozen=True)
+#: Per-joint LuGre parameters (eq. 29); every array has one entry per joint (1, 2)
+LUGRE_SPEC = (
+    P("enabled", True, "LuGre dynamic friction at both joints, eq. (29) (false: none at all)"),
+    P(
+        "sigma0",
+        (200.0, 200.0),
+        "bristle stiffness sigma_0 (> 0)",
+        0.0,
+        1e6,
+        length=2,
+        unit="N m/rad",
+    ),
+    P("sigma1", (4.0, 1.0), "bristle damping sigma_1", 0.0, 1e4, length=2, unit="N m s/rad"),
+    P("sigma2", (0.15, 0.05), "viscous friction sigma_2", 0.0, 1e3, length=2, unit="N m s/rad"),
+    P("Fc", (0.25, 0.08), "Coulomb friction alpha_0 (> 0)", 0.0, 100.0, length=2, unit="N m"),
+    P("Fs", (0.35, 0.12), "stiction alpha_0 + alpha_1 (>= Fc)", 0.0, 100.0, length=2, unit="N m"),
+    P("qd_s", (0.02, 0.02), "Stribeck velocity q_dot_s (> 0)", 0.0, 100.0, length=2, unit="rad/s"),
+)
+
+
+@specified(LUGRE_SPEC)
 class LuGreParams:
-    """Per-joint LuGre parameters (eq. 29). Every tuple has one entry per joint.
-
-    Attributes:
-        enabled: False -> no friction at all (F = 0, z stays 0).
-        sigma0: [N m/rad] bristle stiffness sigma_0 (> 0).
-        sigma1: [N m s/rad] bristle damping sigma_1 (>= 0).
-        sigma2: [N m s/rad] viscous friction sigma_2 (>= 0).
-        Fc: [N m] Coulomb friction alpha_0 (> 0).
-        Fs: [N m] stiction alpha_0 + alpha_1 (>= Fc).
-        qd_s: [rad/s] Stribeck velocity q_dot_s (> 0).
-    """
-
-    enabled: bool = True
-    sigma0: tuple[float, float] = (200.0, 200.0)
-    sigma1: tuple[float, float] = (4.0, 1.0)
-    sigma2: tuple[float, float] = (0.15, 0.05)
-    Fc: tuple[float, float] = (0.25, 0.08)
-    Fs: tuple[float, float] = (0.35, 0.12)
-    qd_s: tuple[float, float] = (0.02, 0.02)
+    """Per-joint LuGre parameters (eq. 29): the fields, defaults, ranges and units are
+    :data:`LUGRE_SPEC`."""
 
     def validate(self, prefix: str = "lugre", n: int = 2) -> None:
         """Raise ValueError naming the first field that is malformed or out of range."""
-        if not isinstance(self.enabled, bool):
-            raise ValueError(f"{prefix}.enabled must be a bool, got {self.enabled!r}")
-        for key, lo, strict in (
-            ("sigma0", 0.0, True),
-            ("sigma1", 0.0, False),
-            ("sigma2", 0.0, False),
-            ("Fc", 0.0, True),
-            ("Fs", 0.0, True),
-            ("qd_s", 0.0, True),
+        for p in self.SPEC:  # the table's types
+            p.renamed(f"{prefix}.{p.name}").coerce(getattr(self, p.name))
+        for key, strict in (
+            ("sigma0", True),
+            ("sigma1", False),
+            ("sigma2", False),
+            ("Fc", True),
+            ("Fs", True),
+            ("qd_s", True),
         ):
             v = getattr(self, key)
             if len(v) != n:
                 raise ValueError(f"{prefix}.{key} must have {n} entries, got {v!r}")
             for x in v:
-                ok = math.isfinite(x) and (x > lo if strict else x >= lo)
+                ok = math.isfinite(x) and (x > 0.0 if strict else x >= 0.0)
                 if not ok:
                     rel = ">" if strict else ">="
                     raise ValueError(f"{prefix}.{key} entries must be finite and {rel} 0: {v!r}")
+        if n == 2:  # the table's bounds, for the station's two joints
+            self.check_ranges(f"{prefix}.")
         for i in range(n):
             if self.Fs[i] < self.Fc[i]:
                 raise ValueError(

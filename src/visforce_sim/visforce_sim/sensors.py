@@ -25,11 +25,11 @@ Nothing here imports rclpy.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 
 import numpy as np
 
 from visforce_models.filters import Butterworth2
+from visforce_runtime.spec import P, specified
 
 
 class Encoders:
@@ -70,51 +70,60 @@ class Encoders:
             qd[i] = (now - prev) / dt
 
 
-@dataclass(frozen=True)
+#: JR3 67M25A-140-200N12 model parameters (see the module doc)
+JR3_SPEC = (
+    P("noise_enabled", True, "white Gaussian noise on the JR3 output"),
+    P("force_noise_std", 0.05, "noise std per force axis", 0.0, 10.0, unit="N"),
+    P("torque_noise_std", 0.0025, "noise std per torque axis", 0.0, 1.0, unit="N m"),
+    P("bias_enabled", True, "a constant random bias per axis, drawn at reset"),
+    P(
+        "force_bias_max",
+        1.0,
+        "bias uniform in +-force_bias_max per force axis",
+        0.0,
+        50.0,
+        unit="N",
+    ),
+    P(
+        "torque_bias_max",
+        0.05,
+        "bias uniform in +-torque_bias_max per torque axis",
+        0.0,
+        5.0,
+        unit="N m",
+    ),
+    P("saturation_enabled", True, "clip the output to the rated range"),
+    P("force_limit", 200.0, "rated force range (> 0)", 0.0, 1e4, unit="N"),
+    P("torque_limit", 12.0, "rated moment range (> 0)", 0.0, 1e3, unit="N m"),
+    P(
+        "filter_cutoff_hz",
+        0.0,
+        "2nd-order Butterworth low-pass cutoff on the output (0: no filter); below the "
+        "Nyquist frequency of the control period",
+        0.0,
+        450.0,
+        unit="Hz",
+    ),
+)
+
+
+@specified(JR3_SPEC)
 class JR3Params:
-    """JR3 67M25A-140-200N12 model parameters (see module doc).
-
-    Attributes:
-        noise_enabled: add white Gaussian noise.
-        force_noise_std: [N] per force axis (>= 0).
-        torque_noise_std: [N m] per torque axis (>= 0).
-        bias_enabled: add a constant random bias drawn at reset.
-        force_bias_max: [N] bias uniform in +-force_bias_max per force axis (>= 0).
-        torque_bias_max: [N m] bias uniform in +-torque_bias_max per torque axis (>= 0).
-        saturation_enabled: clip to the rated range.
-        force_limit: [N] rated force range, 200.
-        torque_limit: [N m] rated moment range, 12.
-        filter_cutoff_hz: [Hz] 2nd-order Butterworth low-pass cutoff; 0 = no filter. Must be
-            below the Nyquist frequency of the control period.
-    """
-
-    noise_enabled: bool = True
-    force_noise_std: float = 0.05
-    torque_noise_std: float = 0.0025
-    bias_enabled: bool = True
-    force_bias_max: float = 1.0
-    torque_bias_max: float = 0.05
-    saturation_enabled: bool = True
-    force_limit: float = 200.0
-    torque_limit: float = 12.0
-    filter_cutoff_hz: float = 0.0
+    """JR3 67M25A-140-200N12 model parameters (see the module doc): the fields, defaults,
+    ranges and units are :data:`JR3_SPEC`."""
 
     def validate(self, prefix: str = "jr3", dt: float = 0.001) -> None:
         """Raise ValueError naming the first field that is malformed or out of range."""
-        for key in ("noise_enabled", "bias_enabled", "saturation_enabled"):
-            if not isinstance(getattr(self, key), bool):
-                raise ValueError(f"{prefix}.{key} must be a bool, got {getattr(self, key)!r}")
-        for key in ("force_noise_std", "torque_noise_std", "force_bias_max", "torque_bias_max"):
-            v = getattr(self, key)
-            if not (math.isfinite(v) and v >= 0):
-                raise ValueError(f"{prefix}.{key} must be finite and >= 0, got {v!r}")
+        for p in self.SPEC:  # the table's types
+            p.renamed(f"{prefix}.{p.name}").coerce(getattr(self, p.name))
+        self.check_ranges(f"{prefix}.")
         for key in ("force_limit", "torque_limit"):
             v = getattr(self, key)
-            if not (math.isfinite(v) and v > 0):
+            if not v > 0:
                 raise ValueError(f"{prefix}.{key} must be finite and > 0, got {v!r}")
         fc = self.filter_cutoff_hz
         nyquist = 0.5 / dt
-        if not (math.isfinite(fc) and 0 <= fc < nyquist):
+        if not fc < nyquist:
             raise ValueError(
                 f"{prefix}.filter_cutoff_hz must be in [0, {nyquist:g}) Hz (0 = off), got {fc!r}"
             )

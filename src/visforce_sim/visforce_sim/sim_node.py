@@ -28,6 +28,13 @@ at most ``camera.max_in_flight`` frames render at once. In lockstep the frame is
 ``camera.latency_s`` after capture, waiting for the render if needed (deterministic); in
 realtime as soon as it is rendered and the latency has passed, and a capture while the
 renderer is still busy is skipped (a queue would only add latency).
+
+Parameters (``PARAMS``): the clocks, start and camera pipeline of every station's node
+(``COMMON_PARAMS``), ``seed`` and ``safe.damping``, and the station's own: every field of
+:class:`~visforce_sim.station.StationConfig` from its one table (``StationConfig.params()``:
+``initial_q``, ``tau_limit``, ..., nested ones dotted: ``lugre.*``, ``jr3.*``, ``contact.*``,
+``camera.*``); its ``dt`` must be the node's fixed 1 ms step. Station settings set live must
+form a valid config and apply at the next ``sim/reset``.
 """
 
 from __future__ import annotations
@@ -61,28 +68,42 @@ RESYNC_WINDOW_NS = 50 * NS_PER_STEP  # degraded lockstep: answers this recent re
 
 #: the parameters of every station's node: clocks, start, watchdog timing, camera pipeline
 COMMON_PARAMS = [
-    P("clock_mode", "lockstep", "lockstep or realtime", choices=("lockstep", "realtime")),
-    P("max_duration_s", 0.0, "stop stepping at this sim time (0: never) [s]", 0.0, 1e6),
-    P("publish_ground_truth", True, "publish /sim/ground_truth (tests and reports only)"),
-    P("lockstep.command_timeout_s", 0.25, "wall wait for the answering command [s]", 1e-3, 60.0),
+    P(
+        "clock_mode",
+        "lockstep",
+        "lockstep (a step per answered state) or realtime (1 ms wall-clock deadlines)",
+        choices=("lockstep", "realtime"),
+    ),
+    P("max_duration_s", 0.0, "stop stepping at this sim time (0: never)", 0.0, 1e6, unit="s"),
+    P("publish_ground_truth", True, "publish sim/ground_truth (tests and reports only)"),
+    P(
+        "lockstep.command_timeout_s",
+        0.25,
+        "wall wait for the command answering a state; then the safe command, stepping on the "
+        "wall clock until a controller answers again",
+        1e-3,
+        60.0,
+        unit="s",
+    ),
     P(
         "lockstep.start_timeout_s",
         10.0,
-        "wall wait for a first command (realtime: for the graph) before stepping [s]",
+        "wall wait for a first command (realtime: for the graph) before stepping",
         0.0,
         600.0,
+        unit="s",
     ),
     P(
         "lockstep.wait_for_subscribers",
         1,
-        "start (both clocks) once /joint_states has this many subscribers",
+        "start (both clocks) once joint_states has this many subscribers",
         0,
         100,
     ),
     P(
         "lockstep.wait_for_image_subscribers",
         0,
-        "and /camera/image_raw this many (tracker, recorder)",
+        "and camera/image_raw this many (tracker, recorder)",
         0,
         100,
     ),
@@ -90,7 +111,7 @@ COMMON_PARAMS = [
         "lockstep.wait_for_topics",
         "",
         "and these topics this many subscribers: 'topic=N,topic=N' (e.g. a recorder's, "
-        "on the topics other nodes publish from the first step)",
+        "on the topics other nodes publish from the first step); empty: none",
         read_only=True,
     ),
     P(
@@ -112,13 +133,21 @@ COMMON_PARAMS = [
     P(
         "realtime.command_timeout_s",
         0.005,
-        "command age that triggers the safe torque [s]",
+        "command age that triggers the safe command",
         1e-3,
         1.0,
+        unit="s",
     ),
-    P("camera.enabled", True, "render and publish camera frames"),
-    P("camera.rate_hz", 30.0, "camera frame rate [Hz]", 1.0, 120.0),
-    P("camera.latency_s", 0.02, "capture-to-publication delay [s]", 0.0, 0.5),
+    P("camera.enabled", True, "render and publish camera frames (only at start)"),
+    P("camera.rate_hz", 30.0, "camera frame rate", 1.0, 120.0, unit="Hz"),
+    P(
+        "camera.latency_s",
+        0.02,
+        "capture-to-publication delay (header.stamp = capture)",
+        0.0,
+        0.5,
+        unit="s",
+    ),
     P(
         "camera.max_in_flight",
         1,
@@ -128,46 +157,32 @@ COMMON_PARAMS = [
         SLOTS,
     ),
 ]
-#: the constrained station's own
+#: the station's parameters: StationConfig's whole table (nested ones dotted,
+#: ``jr3.noise_enabled``). ``dt`` is the node's fixed 1 ms step (NS_PER_STEP: the stamps and
+#: the lockstep protocol count in it): any other value is refused.
+STATION_PARAMS = StationConfig.params()
+#: the constrained station's node: the common ones, its own, then the station's
 PARAMS = [
     *COMMON_PARAMS,
-    P("seed", 0, "random seed for sensor noise and JR3 bias", 0, 2**31 - 1),
-    P(
-        "initial_q",
-        [-2.0866, 2.3787],
-        "joint positions at start and reset [rad]",
-        -3.2,
-        3.2,
-        length=2,
-    ),
-    P("jr3.noise_enabled", True, "Gaussian noise on the JR3 output"),
-    P("jr3.force_noise_std", 0.05, "JR3 force noise std per axis [N]", 0.0, 10.0),
-    P("jr3.torque_noise_std", 0.0025, "JR3 torque noise std per axis [N*m]", 0.0, 1.0),
-    P("jr3.bias_enabled", True, "random constant JR3 bias drawn at reset"),
-    P("jr3.force_bias_max", 1.0, "JR3 force bias bound per axis [N]", 0.0, 50.0),
-    P("jr3.torque_bias_max", 0.05, "JR3 torque bias bound per axis [N*m]", 0.0, 5.0),
-    P("jr3.filter_cutoff_hz", 0.0, "JR3 2nd-order low-pass cutoff (0: off) [Hz]", 0.0, 450.0),
-    P("lugre.enabled", True, "LuGre dynamic friction at both joints, eq. (29)"),
-    P("contact.b_t", 2.0, "viscous tangential contact friction B_t [N*s/m]", 0.0, 1000.0),
-    P("contact.mu", 0.15, "Coulomb friction coefficient of the tip on the wall", 0.0, 2.0),
-    P(
-        "contact.coulomb",
-        "applied",
-        "Coulomb friction: applied (-mu lambda_n tanh(v_t/v_slip), frictionless MuJoCo "
-        "contact) or mujoco (MuJoCo's elliptic cone; lifts off when sliding under ~1 N)",
-        choices=("applied", "mujoco"),
-    ),
-    P("contact.v_slip", 0.002, "tanh speed of the applied Coulomb friction [m/s]", 1e-5, 1.0),
+    P("seed", 0, "random seed of the JR3 noise and bias", 0, 2**31 - 1),
     P(
         "safe.damping",
         [2.0, 0.5],
-        "safe torque damping per joint [N*m*s/rad]",
+        "safe torque -damping * q_dot per joint (a rejected or missing command)",
         0.0,
         100.0,
         length=2,
+        unit="N m s/rad",
     ),
+    *STATION_PARAMS,
 ]
 RESTART_ONLY = {"clock_mode", "camera.enabled"}
+
+
+def fixed_dt(values: dict[str, Any]) -> None:
+    """Raise ValueError unless the station's ``dt`` is the node's step, DT."""
+    if values["dt"] != DT:
+        raise ValueError(f"dt: the sim node steps at a fixed {DT:g} s, got {values['dt']!r}")
 
 
 # the messages of every step, built by visforce_runtime.fastmsg (a tenth of the constructors' cost)
@@ -193,6 +208,7 @@ class SimNode(Node):
     ``_true_qdot``, ``_station_config``."""
 
     PARAMS = PARAMS
+    RESTART_ONLY = RESTART_ONLY
     NODE_NAME = "sim"
 
     def __init__(self, **kwargs: Any) -> None:
@@ -242,10 +258,13 @@ class SimNode(Node):
         return f"LuGre {'on' if self.p['lugre.enabled'] else 'off'}, seed {self.p['seed']}"
 
     def _station_config(self, values: dict[str, Any]) -> dict[str, Any]:
-        """The core's config dict from parameter values."""
-        cfg = {k: v for k, v in values.items() if k.split(".")[0] in ("lugre", "jr3", "contact")}
-        cfg["initial_q"] = values["initial_q"]
-        return cfg
+        """The core's config dict (flat, dotted) from parameter values: STATION_PARAMS."""
+        fixed_dt(values)
+        return {p.name: values[p.name] for p in STATION_PARAMS}
+
+    def _camera_on(self) -> bool:
+        """Whether the node renders and publishes camera frames (at start)."""
+        return bool(self.p["camera.enabled"])
 
     def _create_io(self, reliable: QoSProfile) -> None:
         """The station's own publishers and its command subscription (``self._sub_cmd``)."""
@@ -257,7 +276,8 @@ class SimNode(Node):
         )
 
     def _make_renderer(self) -> ProcessRenderer:
-        return ProcessRenderer(self._station_cfg)
+        cam = self.station.cfg.camera
+        return ProcessRenderer(self._station_cfg, width=int(cam.width), height=int(cam.height))
 
     def _command_values(self, msg: Any) -> Any:
         """The command's values (torques here)."""
@@ -271,7 +291,7 @@ class SimNode(Node):
         """(Re)build the core from the current parameters (at start and on /sim/reset)."""
         cfg = self._station_config(self.p)
         self._station_cfg = cfg
-        self.station = Station(StationConfig.from_dict(cfg), seed=int(self.p["seed"]))
+        self.station = Station(StationConfig.from_params(cfg), seed=int(self.p["seed"]))
         self.watchdog = Watchdog(
             WatchdogConfig(
                 joint_names=tuple(self.station.joint_names),
@@ -298,7 +318,7 @@ class SimNode(Node):
         self._pending: list[tuple[int, int, RenderJob]] = []  # (publish step, capture ns, job)
 
     def _on_param_change(self, changed: dict[str, Any]) -> str | None:
-        fixed = RESTART_ONLY & changed.keys()
+        fixed = self.RESTART_ONLY & changed.keys()
         if fixed:
             return f"{', '.join(sorted(fixed))}: only at start (restart the node to change it)"
         try:  # station settings must form a valid config; they apply at the next /sim/reset
@@ -308,7 +328,7 @@ class SimNode(Node):
         return None
 
     def _check_config(self, cfg: dict[str, Any]) -> None:
-        StationConfig.from_dict(cfg)
+        StationConfig.from_params(cfg)
 
     # ---- stepping -------------------------------------------------------------------------
     def _step(self, tau: np.ndarray) -> None:
@@ -644,7 +664,7 @@ class SimNode(Node):
         if self._renderer is not None:
             self._renderer.close()
             self._renderer = None
-        if not self.p["camera.enabled"]:
+        if not self._camera_on():
             return
         self._render_cfg = dict(self._station_cfg)
         self._renderer = self._make_renderer()

@@ -48,7 +48,7 @@ from __future__ import annotations
 import dataclasses
 import math
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any
 
 import mujoco
@@ -63,12 +63,15 @@ from visforce_models.model import (
     TIP_SITE,
     model_path,
 )
+from visforce_runtime.spec import P, specified
 
 from .camera import CameraModel, CameraRenderer
 from .lugre import LuGre, LuGreParams
 from .sensors import JR3, Encoders, JR3Params
 
 __all__ = [
+    "CONTACT_SPEC",
+    "STATION_SPEC",
     "CameraRenderer",
     "ContactParams",
     "GroundTruth",
@@ -82,110 +85,160 @@ TIP_GEOM = "tip"
 CAMERA_NAME = "overhead"
 
 
-@dataclass(frozen=True)
+#: Tip-wall contact parameters
+CONTACT_SPEC = (
+    P(
+        "b_t",
+        2.0,
+        "viscous tangential contact friction b_t of B_t = b_t t t^T, eq. (1)",
+        0.0,
+        1000.0,
+        unit="N s/m",
+    ),
+    P("viscous_enabled", True, "apply -J^T B_t J q_dot while in contact"),
+    P("mu", 0.15, "Coulomb friction coefficient of the tip on the wall", 0.0, 2.0),
+    P(
+        "coulomb",
+        "applied",
+        "Coulomb friction: applied (-mu lambda_n tanh(v_t/v_slip), frictionless MuJoCo "
+        "contact) or mujoco (MuJoCo's elliptic cone; lifts off when sliding under ~1 N)",
+        choices=("applied", "mujoco"),
+    ),
+    P(
+        "v_slip",
+        0.002,
+        "tanh speed of the applied Coulomb friction: 76 % of mu lambda_n at v_slip, 99.5 % at "
+        "3 v_slip",
+        1e-5,
+        1.0,
+        unit="m/s",
+    ),
+)
+
+
+@specified(CONTACT_SPEC)
 class ContactParams:
-    """Tip-wall contact parameters.
+    """Tip-wall contact parameters: the fields, defaults, ranges and units are
+    :data:`CONTACT_SPEC`.
 
-    Attributes:
-        b_t: [N s/m] viscous tangential contact friction b_t of B_t = b_t t t^T (>= 0).
-        viscous_enabled: apply -J^T B_t J q_dot while in contact.
-        mu: Coulomb friction coefficient of the tip-wall pair.
-        coulomb: how the Coulomb friction is simulated. ``"applied"`` (default): the
-            station applies -mu lambda_n tanh(v_t / v_slip) t at the tip, with lambda_n the
-            wall's normal force of the last physics step, and MuJoCo solves a frictionless
-            (condim 1) normal contact. ``"mujoco"``: MuJoCo's soft elliptic friction cone
-            (condim 3, the MJCF's solreffriction). MuJoCo's cone couples sliding into the
-            normal direction: a tip sliding at a few cm/s under less than about 1 N of push
-            lifts off the wall for single steps, every 4-8 ms (``visforce_sim.contact_check``
-            prints the counts), which no controller can hold; the applied model does not.
-        v_slip: [m/s] tanh regularisation speed of the applied Coulomb friction (> 0):
-            the friction reaches 76 % of mu lambda_n at v_slip and 99.5 % at 3 v_slip.
+    ``coulomb`` says how the Coulomb friction is simulated. ``"applied"`` (default): the
+    station applies -mu lambda_n tanh(v_t / v_slip) t at the tip, with lambda_n the wall's
+    normal force of the last physics step, and MuJoCo solves a frictionless (condim 1) normal
+    contact. ``"mujoco"``: MuJoCo's soft elliptic friction cone (condim 3, the MJCF's
+    solreffriction). MuJoCo's cone couples sliding into the normal direction: a tip sliding at
+    a few cm/s under less than about 1 N of push lifts off the wall for single steps, every
+    4-8 ms (``visforce_sim.contact_check`` prints the counts), which no controller can hold;
+    the applied model does not.
     """
-
-    b_t: float = 2.0
-    viscous_enabled: bool = True
-    mu: float = 0.15
-    coulomb: str = "applied"
-    v_slip: float = 0.002
 
     def validate(self, prefix: str = "contact") -> None:
-        """Raise ValueError naming the first out-of-range field."""
-        if not (math.isfinite(self.b_t) and 0 <= self.b_t <= 1000):
-            raise ValueError(f"{prefix}.b_t must be in [0, 1000] N s/m, got {self.b_t!r}")
-        if not isinstance(self.viscous_enabled, bool):
-            raise ValueError(f"{prefix}.viscous_enabled must be a bool: {self.viscous_enabled!r}")
-        if not (math.isfinite(self.mu) and 0 <= self.mu <= 2):
-            raise ValueError(f"{prefix}.mu must be in [0, 2], got {self.mu!r}")
-        if self.coulomb not in ("applied", "mujoco"):
-            raise ValueError(
-                f"{prefix}.coulomb must be 'applied' or 'mujoco', got {self.coulomb!r}"
-            )
-        if not (math.isfinite(self.v_slip) and 1e-5 <= self.v_slip <= 1.0):
-            raise ValueError(f"{prefix}.v_slip must be in [1e-5, 1] m/s, got {self.v_slip!r}")
+        """Raise ValueError naming the first malformed or out-of-range field."""
+        for p in self.SPEC:  # the table's types
+            p.renamed(f"{prefix}.{p.name}").coerce(getattr(self, p.name))
+        self.check_ranges(f"{prefix}.")
 
 
-@dataclass(frozen=True)
+#: Every parameter of the station (the nested lugre, jr3, contact and camera come from
+#: LUGRE_SPEC, JR3_SPEC, CONTACT_SPEC and visforce_models.camera.CAMERA_SPEC)
+STATION_SPEC = (
+    P(
+        "model_path",
+        "",
+        "MJCF file of the station (empty: the installed constrained_arm.xml)",
+        read_only=True,
+    ),
+    P("dt", 0.001, "control period = one step (1 ms: the paper's 1 kHz)", 1e-5, 0.01, unit="s"),
+    P(
+        "n_substeps",
+        1,
+        "physics steps per control period (timestep dt / n_substeps <= 2 ms)",
+        1,
+        50,
+    ),
+    P(
+        "initial_q",
+        (-2.0866, 2.3787),
+        "joint positions at start and reset (default: the tip in free space at (u, v) = "
+        "(230, 100) px, where the paper's task starts)",
+        -3.2,
+        3.2,
+        length=2,
+        unit="rad",
+    ),
+    P("initial_qd", (0.0, 0.0), "joint velocities at start and reset", length=2, unit="rad/s"),
+    P(
+        "tau_limit",
+        (7.16, 3.82),
+        "torque saturation per joint (> 0): the drives' peak torques, Yaskawa SGM-08A314 "
+        "(750 W, rated 2.39) and SGM-04U3B4L (400 W, rated 1.27)",
+        0.0,
+        100.0,
+        length=2,
+        unit="N m",
+    ),
+    P(
+        "encoder_counts_per_rev",
+        8192,
+        "encoder counts per revolution: 2048 ppr x 4 quadrature",
+        1,
+        2**31 - 1,
+    ),
+    P("wall_v_px", 136.0, "image line v of the wall's contact line (section X-B)", unit="px"),
+    P(
+        "wall_span",
+        (-0.34, -0.04),
+        "wall extent along its tangent, (min, max) of t . x_b",
+        length=2,
+        unit="m",
+    ),
+    P(
+        "payload_kg",
+        0.0,
+        "a point mass at the probe tip, in the plant only (an unmodelled payload between the "
+        "JR3 and the wall)",
+        0.0,
+        5.0,
+        unit="kg",
+    ),
+)
+
+
+@specified(
+    STATION_SPEC,
+    nested={
+        "lugre": LuGreParams,
+        "jr3": JR3Params,
+        "contact": ContactParams,
+        "camera": CameraParams,
+    },
+)
 class StationConfig:
-    """Every parameter of the station, with the documented defaults.
+    """Every parameter of the station, with the documented defaults: the fields, defaults,
+    ranges and units are :data:`STATION_SPEC`, then the nested ``lugre``, ``jr3``,
+    ``contact`` and ``camera`` (:class:`~visforce_sim.lugre.LuGreParams`,
+    :class:`~visforce_sim.sensors.JR3Params`, :class:`ContactParams`,
+    :class:`~visforce_models.camera.CameraParams`). ``params()`` gives them as ROS
+    parameters, nested ones dotted (``jr3.noise_enabled``).
 
-    Attributes:
-        model_path: MJCF file; "" = the installed ``constrained_arm.xml``.
-        dt: [s] control period = one :meth:`Station.step` (1 ms, the paper's 1 kHz).
-        n_substeps: physics steps per control period (timestep = dt / n_substeps <= 2 ms).
-        initial_q: [rad] joint positions at reset.
-        initial_qd: [rad/s] joint velocities at reset.
-        tau_limit: [N m] torque saturation per joint: the drives' peak torques, 7.16 (Yaskawa
-            SGM-08A314, 750 W, rated 2.39) and 3.82 (SGM-04U3B4L, 400 W, rated 1.27).
-        encoder_counts_per_rev: 2048 ppr x 4 quadrature = 8192.
-        wall_v_px: [px] image line v of the wall's contact line (section X-B: 136).
-        wall_span: [m] wall extent along the tangent, (min, max) of t . x_b.
-        payload_kg: [kg] a point mass at the probe tip, added to the plant only (the MJCF
-            that controllers build their models from is unchanged: an unmodelled payload).
-            Between the JR3 and the wall, so the sensor feels its inertia, as a tool's.
-        lugre, jr3, contact, camera: see LuGreParams, JR3Params, ContactParams, CameraParams.
+    ``payload_kg`` adds its mass to the plant only: the MJCF that controllers build their
+    models from is unchanged. It sits between the JR3 and the wall, so the sensor feels its
+    inertia, as a tool's.
     """
 
-    model_path: str = ""
-    dt: float = 0.001
-    n_substeps: int = 1
-    initial_q: tuple[float, float] = (0.9, 2.2)
-    initial_qd: tuple[float, float] = (0.0, 0.0)
-    tau_limit: tuple[float, float] = (7.16, 3.82)
-    encoder_counts_per_rev: int = 8192
-    wall_v_px: float = 136.0
-    wall_span: tuple[float, float] = (-0.34, -0.04)
-    payload_kg: float = 0.0
-    lugre: LuGreParams = field(default_factory=LuGreParams)
-    jr3: JR3Params = field(default_factory=JR3Params)
-    contact: ContactParams = field(default_factory=ContactParams)
-    camera: CameraParams = field(default_factory=CameraParams)
-
     def validate(self) -> None:
-        """Raise ValueError naming the first malformed or out-of-range key."""
-        if not (math.isfinite(self.dt) and 1e-5 <= self.dt <= 0.01):
-            raise ValueError(f"dt must be in [1e-5, 0.01] s, got {self.dt!r}")
-        if not (isinstance(self.n_substeps, int) and 1 <= self.n_substeps <= 50):
-            raise ValueError(f"n_substeps must be an integer in [1, 50], got {self.n_substeps!r}")
+        """Raise ValueError naming the first malformed or out-of-range key (dotted)."""
+        for p in self.SPEC:  # the table's types
+            p.coerce(getattr(self, p.name))
+        self.check_ranges()
         if self.dt / self.n_substeps > 0.002:
             raise ValueError(
                 f"dt / n_substeps = {self.dt / self.n_substeps:g} s: the contact (solref 4 ms) "
                 "needs a physics timestep <= 0.002 s"
             )
-        for key in ("initial_q", "initial_qd", "tau_limit", "wall_span"):
-            v = getattr(self, key)
-            if len(v) != 2 or not all(math.isfinite(x) for x in v):
-                raise ValueError(f"{key} must be 2 finite numbers, got {v!r}")
-        if not all(0 < x <= 100 for x in self.tau_limit):
+        if not all(x > 0 for x in self.tau_limit):
             raise ValueError(f"tau_limit entries must be in (0, 100] N m, got {self.tau_limit!r}")
         if not self.wall_span[0] < self.wall_span[1]:
             raise ValueError(f"wall_span must be (min, max) with min < max: {self.wall_span!r}")
-        if not (isinstance(self.encoder_counts_per_rev, int) and self.encoder_counts_per_rev > 0):
-            n = self.encoder_counts_per_rev
-            raise ValueError(f"encoder_counts_per_rev must be a positive integer, got {n!r}")
-        if not math.isfinite(self.wall_v_px):
-            raise ValueError(f"wall_v_px must be finite, got {self.wall_v_px!r}")
-        if not (math.isfinite(self.payload_kg) and 0.0 <= self.payload_kg <= 5.0):
-            raise ValueError(f"payload_kg must be in [0, 5] kg, got {self.payload_kg!r}")
         self.lugre.validate("lugre")
         self.jr3.validate("jr3", dt=self.dt)
         self.contact.validate("contact")

@@ -30,42 +30,44 @@ from dataclasses import dataclass, field, replace
 import cv2
 import numpy as np
 
+from visforce_runtime.spec import P, specified
+
 TRACKING, LOST, ERROR = 0, 1, 2
 STATUS_NAMES = {TRACKING: "TRACKING", LOST: "LOST", ERROR: "ERROR"}
 CHANNELS = {"rgb8": 3, "bgr8": 3, "mono8": 1}
 
 
-@dataclass(frozen=True)
-class TrackerConfig:
-    """Thresholds and search settings (all are ROS parameters of the tracker node)."""
+#: Thresholds and search settings (all are ROS parameters of the tracker node)
+TRACKER_SPEC = (
+    P("h_lo", 170, "hue band start (OpenCV hue); h_lo > h_hi wraps through 0 (red)", 0, 179),
+    P("h_hi", 10, "hue band end (OpenCV hue)", 0, 179),
+    P("s_min", 120, "minimum saturation", 0, 255),
+    P("v_min", 120, "minimum value", 0, 255),
+    P("mono_min", 200, "intensity threshold for mono8 frames", 0, 255),
+    P("weight_floor", 20, "chroma / intensity below this carries no sub-pixel weight", 0, 254),
+    P("min_area", 6, "smaller components are noise (or an occluded marker)", 1, 100000, unit="px"),
+    P("roi_size", 64, "side of the search window around the last position", 8, 4096, unit="px"),
+    P(
+        "expected_area_px",
+        0.0,
+        "reference marker area for quality (0: learn from the data)",
+        0.0,
+        1e6,
+        unit="px^2",
+    ),
+)
 
-    h_lo: int = 170  # hue band [0..179] (OpenCV); h_lo > h_hi wraps through 0 (red)
-    h_hi: int = 10
-    s_min: int = 120  # minimum saturation [0..255]
-    v_min: int = 120  # minimum value [0..255]
-    mono_min: int = 200  # intensity threshold for mono8 frames [0..255]
-    weight_floor: int = 20  # chroma / intensity below this carries no weight [0..255]
-    min_area: int = 6  # [px] smaller components are noise (or an occluded marker)
-    roi_size: int = 64  # [px] side of the search window around the last position
-    expected_area_px: float = 0.0  # reference area for quality; 0 = learn from the data
+
+@specified(TRACKER_SPEC)
+class TrackerConfig:
+    """Thresholds and search settings (all are ROS parameters of the tracker node): the
+    fields, defaults and ranges are :data:`TRACKER_SPEC`."""
 
     def validate(self) -> None:
         """Raise ValueError naming the first out-of-range field."""
-        for name, lo, hi in (
-            ("h_lo", 0, 179),
-            ("h_hi", 0, 179),
-            ("s_min", 0, 255),
-            ("v_min", 0, 255),
-            ("mono_min", 0, 255),
-            ("weight_floor", 0, 254),
-            ("min_area", 1, 100000),
-            ("roi_size", 8, 4096),
-        ):
-            v = getattr(self, name)
-            if not lo <= v <= hi:
-                raise ValueError(f"{name}: {v} is outside [{lo}, {hi}]")
-        if not np.isfinite(self.expected_area_px) or self.expected_area_px < 0:
-            raise ValueError(f"expected_area_px: {self.expected_area_px} must be >= 0")
+        for p in self.SPEC:  # the table's types
+            p.coerce(getattr(self, p.name))
+        self.check_ranges()
 
 
 @dataclass

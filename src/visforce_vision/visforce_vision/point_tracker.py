@@ -76,6 +76,7 @@ from dataclasses import dataclass, field, replace
 import cv2
 import numpy as np
 
+from visforce_runtime.spec import P, specified
 from visforce_vision.marker_tracker import CHANNELS, ERROR, LOST, STATUS_NAMES, TRACKING, as_image
 
 __all__ = [
@@ -104,36 +105,107 @@ EDGE_ITERATIONS = 2  # line fits per side (the second on profiles re-centred on 
 EDGE_MIN_CONTRAST = 20.0  # [grey levels] a profile with less (dark to bright) is not used
 
 
-@dataclass(frozen=True)
+#: Every setting of the point tracker (all are ROS parameters of the point_tracker node).
+#: Defaults are for the eye-in-hand target seen by the 640x480, 30 Hz camera: image motion
+#: of up to about 100 px/s (3.3 px a frame), perspective changes up to 30 deg.
+POINT_TRACKER_SPEC = (
+    P(
+        "marker_ids",
+        (0, 1, 2, 3),
+        "ArUco ids of the target's markers (each below the dictionary's size); their points "
+        "are 4*id + corner",
+        0,
+        999,
+    ),
+    P(
+        "dictionary",
+        "DICT_4X4_50",
+        "ArUco dictionary of the markers",
+        choices=tuple(ARUCO_DICTIONARIES),
+    ),
+    # 15 px: about two cells of a marker at the goal distance (47 px markers), so mostly the
+    # corner and its two edges; 21 px takes in the bits inside, which deform differently
+    # (bench: 0.055 px mean, 0.30 max; 15 px: 0.049, 0.20)
+    P("win_size", 15, "side of the Lucas-Kanade window, odd", 5, 101, unit="px"),
+    P("pyr_levels", 3, "LK pyramid levels above full resolution", 0, 8),
+    P("lk_iterations", 30, "LK iterations per pyramid level at most", 1, 1000),
+    P(
+        "lk_epsilon",
+        0.01,
+        "LK stops when an iteration moves a point less",
+        1e-6,
+        10.0,
+        unit="px",
+    ),
+    P("lk_min_eig", 1e-4, "LK's minimum-eigenvalue threshold (OpenCV's default)", 0.0, 1.0),
+    # on the synthetic target: at most 0.03 px for a good track, 2-15 px on a noise patch
+    P(
+        "fb_max_px",
+        0.5,
+        "forward-backward check: a point tracked back farther than this from its start is " "LOST",
+        1e-3,
+        1000.0,
+        unit="px",
+    ),
+    P(
+        "motion_max_px",
+        1.0,
+        "planar-motion check: a point whose frame-to-frame motion is farther from the "
+        "homography of the others' is LOST (0: off)",
+        0.0,
+        1000.0,
+        unit="px",
+    ),
+    P(
+        "border_px",
+        3,
+        "a point nearer the image's edge is LOST (ArUco's own margin)",
+        0,
+        100,
+        unit="px",
+    ),
+    # on the eye-in-hand sim's renders, 68 px/s and 15 deg of turn over 2 s: 0.06 px mean
+    # error with 5, 0.13 with 10, 0.02 with 1 at 5 ms a frame
+    P(
+        "redetect_period",
+        5,
+        "run ArUco every N frames while every point is tracked, correcting drift (0: never)",
+        0,
+        100000,
+        unit="frames",
+    ),
+    P(
+        "lost_redetect_period",
+        1,
+        "run ArUco every N frames while a point is LOST, to re-acquire it",
+        1,
+        100000,
+        unit="frames",
+    ),
+    P(
+        "replace_px",
+        0.05,
+        "a detected corner replaces the LK estimate when they differ by more",
+        0.0,
+        1000.0,
+        unit="px",
+    ),
+    P("refine_edges", True, "refine detected corners from the markers' straight edges"),
+    P(
+        "edge_max_shift_px",
+        2.0,
+        "an edge refinement that would move a corner farther is refused",
+        0.01,
+        100.0,
+        unit="px",
+    ),
+)
+
+
+@specified(POINT_TRACKER_SPEC)
 class PointTrackerConfig:
-    """Every setting of the point tracker (all are ROS parameters of the point_tracker node).
-
-    Defaults are for the eye-in-hand target seen by the 640x480, 30 Hz camera: image motion of
-    up to about 100 px/s (3.3 px a frame), perspective changes up to 30 deg.
-    """
-
-    marker_ids: tuple[int, ...] = (0, 1, 2, 3)  # the target's markers; points 4*id + corner
-    dictionary: str = "DICT_4X4_50"  # ArUco dictionary the markers come from
-    win_size: int = 15  # [px] side of LK's window (odd): about two cells of a marker at the
-    # goal distance (47 px markers), so mostly the corner and its two edges; 21 px takes in
-    # the bits inside, which deform differently (bench: 0.055 px mean, 0.30 max; 15 px: 0.049,
-    # 0.20)
-    pyr_levels: int = 3  # LK pyramid levels above full resolution: motion of tens of px a frame
-    lk_iterations: int = 30  # LK iterations per pyramid level at most
-    lk_epsilon: float = 0.01  # [px] LK stops when an iteration moves the point less
-    lk_min_eig: float = 1e-4  # LK's minimum eigenvalue threshold (OpenCV's default)
-    fb_max_px: float = 0.5  # [px] forward-backward check: larger back-tracking error is LOST
-    # (on the synthetic target: at most 0.03 px for a good track, 2-15 px on a noise patch)
-    motion_max_px: float = 1.0  # [px] planar-motion check: a point whose frame-to-frame
-    # motion is farther from the other points' homography is LOST (0: no check)
-    border_px: int = 3  # [px] a point nearer the image's edge is LOST (ArUco's own margin)
-    redetect_period: int = 5  # [frames] detect every N frames while every point is tracked
-    # (on the eye-in-hand sim's renders, 68 px/s and 15 deg of turn over 2 s: 0.06 px mean
-    # error with 5, 0.13 with 10, 0.02 with 1 at 5 ms a frame)
-    lost_redetect_period: int = 1  # [frames] detect every N frames while a point is LOST
-    replace_px: float = 0.05  # [px] a detected corner replaces LK's when farther than this
-    refine_edges: bool = True  # refine detected corners from the marker's edges (see above)
-    edge_max_shift_px: float = 2.0  # [px] an edge refinement moving a corner more is refused
+    """Every setting of the point tracker (all are ROS parameters of the point_tracker node):
+    the fields, defaults, ranges and units are :data:`POINT_TRACKER_SPEC`."""
 
     def __post_init__(self) -> None:
         if isinstance(self.marker_ids, list | np.ndarray):  # e.g. from a ROS integer array
@@ -158,31 +230,12 @@ class PointTrackerConfig:
                 raise ValueError(f"marker_ids: {m!r} is not a marker of {self.dictionary}")
         if len(set(ids)) != len(ids):
             raise ValueError(f"marker_ids: {list(ids)} lists a marker twice")
-        for name, lo, hi in (
-            ("win_size", 5, 101),
-            ("pyr_levels", 0, 8),
-            ("lk_iterations", 1, 1000),
-            ("border_px", 0, 100),
-            ("redetect_period", 0, 100000),
-            ("lost_redetect_period", 1, 100000),
-        ):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, int | np.integer) or not lo <= v <= hi:
-                raise ValueError(f"{name}: {v!r} is outside [{lo}, {hi}]")
+        for p in self.SPEC:  # the table's types (marker_ids: checked above)
+            if p.name != "marker_ids":
+                p.coerce(getattr(self, p.name))
+        self.check_ranges()
         if self.win_size % 2 == 0:
             raise ValueError(f"win_size: {self.win_size} must be odd")
-        for name, lo, hi in (
-            ("lk_epsilon", 1e-6, 10.0),
-            ("lk_min_eig", 0.0, 1.0),
-            ("fb_max_px", 1e-3, 1000.0),
-            ("motion_max_px", 0.0, 1000.0),
-            ("replace_px", 0.0, 1000.0),
-            ("edge_max_shift_px", 0.01, 100.0),
-        ):
-            v = getattr(self, name)
-            number = isinstance(v, int | float) and not isinstance(v, bool)
-            if not number or not math.isfinite(v) or not lo <= v <= hi:
-                raise ValueError(f"{name}: {v!r} is outside [{lo}, {hi}]")
 
 
 def point_ids(marker_ids: tuple[int, ...]) -> np.ndarray:

@@ -47,7 +47,6 @@ from visforce_runtime.rejects import Rejections
 from visforce_runtime.rt import set_fifo_priority
 from visforce_vision.marker_tracker import as_rgb
 from visforce_vision.point_tracker import (
-    ARUCO_DICTIONARIES,
     ERROR,
     TRACKING,
     PointTrack,
@@ -55,71 +54,9 @@ from visforce_vision.point_tracker import (
     PointTrackerConfig,
 )
 
+#: the tracker's core settings (PointTrackerConfig's table), then the node's own
 PARAMS = [
-    P(
-        "marker_ids",
-        [0, 1, 2, 3],
-        "ArUco ids of the target's markers; their points are 4*id + corner",
-        0,
-        999,
-    ),
-    P(
-        "dictionary",
-        "DICT_4X4_50",
-        "ArUco dictionary of the markers",
-        choices=tuple(ARUCO_DICTIONARIES),
-    ),
-    P("win_size", 15, "side of the Lucas-Kanade window [px], odd", 5, 101),
-    P("pyr_levels", 3, "LK pyramid levels above full resolution", 0, 8),
-    P("lk_iterations", 30, "LK iterations per pyramid level at most", 1, 1000),
-    P("lk_epsilon", 0.01, "LK stops when an iteration moves a point less [px]", 1e-6, 10.0),
-    P("lk_min_eig", 1e-4, "LK's minimum-eigenvalue threshold (OpenCV's default)", 0.0, 1.0),
-    P(
-        "fb_max_px",
-        0.5,
-        "forward-backward check: a point tracked back farther than this from its start is "
-        "LOST [px]",
-        1e-3,
-        1000.0,
-    ),
-    P(
-        "motion_max_px",
-        1.0,
-        "planar-motion check: a point whose frame-to-frame motion is farther from the "
-        "homography of the others' is LOST [px] (0: off)",
-        0.0,
-        1000.0,
-    ),
-    P("border_px", 3, "a point nearer the image's edge is LOST [px]", 0, 100),
-    P(
-        "redetect_period",
-        5,
-        "run ArUco every N frames while every point is tracked, correcting drift (0: never)",
-        0,
-        100000,
-    ),
-    P(
-        "lost_redetect_period",
-        1,
-        "run ArUco every N frames while a point is LOST, to re-acquire it",
-        1,
-        100000,
-    ),
-    P(
-        "replace_px",
-        0.05,
-        "a detected corner replaces the LK estimate when they differ by more [px]",
-        0.0,
-        1000.0,
-    ),
-    P("refine_edges", True, "refine detected corners from the markers' straight edges"),
-    P(
-        "edge_max_shift_px",
-        2.0,
-        "an edge refinement that would move a corner farther is refused [px]",
-        0.01,
-        100.0,
-    ),
+    *PointTrackerConfig.params(),
     P("debug_image", False, "publish ~/debug_image (the frame with the tracked points)"),
     P(
         "sched_priority",
@@ -130,7 +67,7 @@ PARAMS = [
         read_only=True,
     ),
 ]
-CONFIG_KEYS = set(PointTrackerConfig.__dataclass_fields__)
+CONFIG_KEYS = {p.name for p in PointTrackerConfig.params()}
 MAX_SIDE_PX = 65535  # a camera_info side above this is not a camera's
 #: the field an ERROR reason of the core names (its prefix) -> the Image field it counts under
 REASON_FIELDS = {

@@ -28,18 +28,11 @@ from visforce_runtime.rejects import Rejections
 from visforce_runtime.rt import set_fifo_priority
 from visforce_vision.marker_tracker import ERROR, TRACKING, MarkerTracker, TrackerConfig, as_rgb
 
+#: the tracker's core settings (TrackerConfig's table), then the node's own
 PARAMS = [
-    P("h_lo", 170, "hue band start [0..179]; h_lo > h_hi wraps through 0 (red)", 0, 179),
-    P("h_hi", 10, "hue band end [0..179]", 0, 179),
-    P("s_min", 120, "minimum saturation [0..255]", 0, 255),
-    P("v_min", 120, "minimum value [0..255]", 0, 255),
-    P("mono_min", 200, "intensity threshold for mono8 frames", 0, 255),
-    P("weight_floor", 20, "chroma/intensity floor of the sub-pixel weights", 0, 254),
-    P("min_area", 6, "smallest marker blob [px]", 1, 100000),
-    P("roi_size", 64, "side of the search window around the last position [px]", 8, 4096),
-    P("expected_area_px", 0.0, "reference marker area for quality (0: learn) [px]", 0.0, 1e6),
+    *TrackerConfig.params(),
     P("marker_id", 0, "id published for the marker", 0, 2**31 - 1),
-    P("debug_image", False, "publish /tracker/debug_image"),
+    P("debug_image", False, "publish tracker/debug_image (the search window and centroid)"),
     P(
         "sched_priority",
         0,
@@ -49,7 +42,7 @@ PARAMS = [
         read_only=True,
     ),
 ]
-CONFIG_KEYS = {f for f in TrackerConfig.__dataclass_fields__}
+CONFIG_KEYS = {p.name for p in TrackerConfig.params()}
 
 
 class TrackerNode(Node):

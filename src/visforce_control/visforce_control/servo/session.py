@@ -23,9 +23,11 @@ driven by a point tracker's output instead of a simulated camera:
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field
 
 import numpy as np
+
+from visforce_runtime.spec import P, specified
 
 from .geometry import rotvec_from_matrix
 from .homography import HomographyError
@@ -38,81 +40,84 @@ SUMMING = ("ibvs", "sipvs")
 N_STAR = (0.0, 0.0, 1.0)  # the goal camera faces the target plane squarely
 
 
-@dataclass(frozen=True)
+#: Everything a servo session needs besides the goal and the calibration
+SERVO_SPEC = (
+    P("method", "sipvs", "the law: ibvs, pbvs, vs25d or sipvs", choices=METHODS),
+    P(
+        "ibvs_depth",
+        "adaptive",
+        "IBVS depths: true (the simulator's), desired (z* = d_star) or adaptive (eq. 30)",
+        choices=IBVS_DEPTHS,
+    ),
+    P("k", 1.2, "the law's gain (k of eq. 24, lambda of the baselines)", 1e-3, 100.0, unit="1/s"),
+    P("k_xi", 5.0, "backstepping gain k_xi of eq. (28)", 1e-3, 1000.0, unit="1/s"),
+    P(
+        "k_v",
+        0.4,
+        "backstepping gain k_v of eq. (28); SIPVS: k_v < 1/k, eq. (33)",
+        0.0,
+        100.0,
+        unit="s",
+    ),
+    P(
+        "gamma_theta",
+        1.0,
+        "adaptation gain Gamma of eq. (30) (IBVS: ibvs_depth adaptive)",
+        0.0,
+        1000.0,
+    ),
+    P("gamma_d", 1.0, "adaptation gain gamma of eq. (31)", 0.0, 1000.0),
+    P("d_star", 0.6, "known goal depth d* for PBVS, 2.5D VS, IBVS desired", 1e-3, 100.0, unit="m"),
+    P(
+        "theta0",
+        2.0,
+        "initial estimates theta_j = 1/z_j* (SIPVS, adaptive IBVS)",
+        1e-3,
+        1000.0,
+        unit="1/m",
+    ),
+    P("d_star0", 0.3, "initial estimate d_hat* (SIPVS)", 1e-3, 100.0, unit="m"),
+    P("min_points", 4, "fewer usable goal points than this: inactive (zero twist)", 4, 1000),
+    P(
+        "use_ids",
+        (),
+        "IBVS and SIPVS use only these goal points (empty: all); the image term sums over "
+        "them (L^T e_i), so their number sets the gains. PBVS and 2.5D VS use every tracked "
+        "goal point",
+    ),
+    P(
+        "homography_all_points",
+        True,
+        "fit the homography (PBVS, 2.5D VS, SIPVS) to every tracked goal point, not only "
+        "use_ids: a better-conditioned pose",
+    ),
+    P("max_speed_m_s", 0.5, "bound on the commanded |v|", 1e-3, 10.0, unit="m/s"),
+    P("max_rate_rad_s", 1.5, "bound on the commanded |omega|", 1e-3, 20.0, unit="rad/s"),
+    P(
+        "max_gap_s",
+        0.25,
+        "a gap between frames longer than this restarts the law's memory",
+        1e-3,
+        10.0,
+        unit="s",
+    ),
+)
+
+
+@specified(SERVO_SPEC)
 class ServoConfig:
-    """Everything a servo session needs besides the goal and the calibration.
-
-    Attributes:
-        method: ibvs | pbvs | vs25d | sipvs.
-        ibvs_depth: true | desired | adaptive (IBVS only).
-        k, k_xi, k_v: the law's gain and the backstepping gains of eq. (28); SIPVS needs
-            k_v < 1/k (eq. 33).
-        gamma_theta, gamma_d: adaptation gains of eqs. (30) and (31).
-        d_star: [m] the known depth of the target plane at the goal (perfect-depth baselines).
-        theta0, d_star0: SIPVS's (and adaptive IBVS's) initial 1/z_j* [1/m] and d_hat* [m].
-        min_points: fewer usable goal points than this -> inactive (zero twist).
-        use_ids: IBVS and SIPVS use only these of the goal's points (empty: all of them):
-            their image term sums over the points (L^T e_i), so the number of points scales
-            it against the pose term and sets the gains. PBVS and 2.5D VS (the homography and
-            one reference point) use every tracked goal point.
-        homography_all_points: the homography (PBVS, 2.5D VS, SIPVS) is fitted to every
-            tracked goal point, not only to ``use_ids``: a better-conditioned pose.
-        max_speed_m_s, max_rate_rad_s: bounds on the commanded twist's norms.
-        max_gap_s: a gap between frames longer than this restarts the law's memory.
-    """
-
-    method: str = "sipvs"
-    ibvs_depth: str = "adaptive"
-    k: float = 1.2
-    k_xi: float = 5.0
-    k_v: float = 0.4
-    gamma_theta: float = 1.0
-    gamma_d: float = 1.0
-    d_star: float = 0.6
-    theta0: float = 2.0
-    d_star0: float = 0.3
-    min_points: int = 4
-    use_ids: tuple[int, ...] = ()
-    homography_all_points: bool = True
-    max_speed_m_s: float = 0.5
-    max_rate_rad_s: float = 1.5
-    max_gap_s: float = 0.25
-
-    RANGES = {
-        "k": (1e-3, 100.0),
-        "k_xi": (1e-3, 1000.0),
-        "k_v": (0.0, 100.0),
-        "gamma_theta": (0.0, 1000.0),
-        "gamma_d": (0.0, 1000.0),
-        "d_star": (1e-3, 100.0),
-        "theta0": (1e-3, 1000.0),
-        "d_star0": (1e-3, 100.0),
-        "min_points": (4, 1000),
-        "max_speed_m_s": (1e-3, 10.0),
-        "max_rate_rad_s": (1e-3, 20.0),
-        "max_gap_s": (1e-3, 10.0),
-    }
+    """Everything a servo session needs besides the goal and the calibration: the fields,
+    defaults, ranges and units are :data:`SERVO_SPEC` (``RANGES`` comes from it)."""
 
     def validate(self) -> None:
         """Raise ValueError naming the first bad field."""
-        if self.method not in METHODS:
-            raise ValueError(f"method: {self.method!r} is not one of {', '.join(METHODS)}")
-        if self.ibvs_depth not in IBVS_DEPTHS:
-            raise ValueError(
-                f"ibvs_depth: {self.ibvs_depth!r} is not one of {', '.join(IBVS_DEPTHS)}"
-            )
-        for f in fields(self):
-            if f.name in self.RANGES:
-                lo, hi = self.RANGES[f.name]
-                v = getattr(self, f.name)
-                if isinstance(v, bool) or not isinstance(v, int | float) or not lo <= v <= hi:
-                    raise ValueError(f"{f.name}: {v!r} is outside [{lo}, {hi}]")
-                if not math.isfinite(v):
-                    raise ValueError(f"{f.name}: {v!r} is not finite")
         if not isinstance(self.use_ids, tuple) or not all(
             isinstance(i, int) and not isinstance(i, bool) and i >= 0 for i in self.use_ids
         ):
             raise ValueError(f"use_ids: {self.use_ids!r} is not a tuple of point ids >= 0")
+        for p in self.SPEC:  # the table's types
+            p.coerce(getattr(self, p.name))
+        self.check_ranges()
         if self.use_ids and len(set(self.use_ids)) < self.min_points:
             raise ValueError(
                 f"use_ids: {len(set(self.use_ids))} points, fewer than min_points = "
