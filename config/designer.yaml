@@ -22,3 +22,5 @@ designer:
     limits.reach_margin_m: 0.005  # [m] radius within [|l1-l2| + m, l1+l2 - m] [0, 1]
     limits.min_abs_sin_q2: 0.05   # elbow singularity margin along every path [0, 0.99]
     limits.force_max_N: 15.0      # [N] largest desired force [0, 1000]
+    limits.max_duration_s: 3600.0 # [s] longest segment [0, 1e6]
+    limits.path_step_px: 0.5      # [px] spacing of the points each path is checked at [0, 100]

@@ -106,7 +106,7 @@ def test_manifolds_against_a_hand_calculation(regressor) -> None:
     # first step of the task: the decaying S_sd equals S_s, so S_s_delta = 0 (sliding at t0)
     x_sd = c.model.image(Q0) + np.array([3.0, -2.0])
     out0 = c.step(t0 + 1e-3, Q0, np.zeros(3), _des(x_sd))
-    dx = c.model.image(Q0) + c._offset - x_sd
+    dx = c.model.image(Q0) + c._s.offset - x_sd
     assert np.allclose(out0.delta_x_s, dx)
     assert np.allclose(out0.s_s_delta, 0.0, atol=1e-12)
     S_s0 = out0.delta_x_s_dot + 5.0 * out0.delta_x_s
@@ -169,7 +169,7 @@ def _toy_lyapunov_run(regressor, steps=1500):
     dt = 1e-3
     for k in range(steps):
         t = k * dt
-        c._q_hist[k % 1024], c._k_hist[k % 1024] = q, k
+        c._s.q_hist[k % 1024], c._s.k_hist[k % 1024] = q, k
         c.vision(t, c.model.image(q))
         goal = x0 + np.array([10.0 * (1 - math.cos(t)), 8.0 * math.sin(0.5 * t)])
         des = Desired(
@@ -180,7 +180,7 @@ def _toy_lyapunov_run(regressor, steps=1500):
             0.0,
             False,
         )
-        c._vel = lambda raw, out, v=v: v.copy()  # perfect velocity for the toy plant
+        c._s.vel = lambda raw, out, v=v: v.copy()  # perfect velocity for the toy plant
         out = c.step(t, q, np.zeros(3), des)
         S = out.s_q_hat
         H = pin.crba(model, data, q)
@@ -339,7 +339,7 @@ def test_vision_on_wall_clock_stamps_uses_the_nearest_encoder_reading(regressor)
         nearest = min(stamps, key=lambda s: abs(s - t_cap))
         assert c.vision(t_cap, x_cam) is True
         expected = x_cam - c.model.image(Q0 + rate * nearest)
-        assert np.allclose(c._offset, expected, atol=1e-12), t_cap
+        assert np.allclose(c._s.offset, expected, atol=1e-12), t_cap
     assert c.vision(0.1, x_cam) is False  # beyond the newest reading by more than one period
     assert c.vision(0.02, np.array([np.nan, 1.0])) is False
 
@@ -350,14 +350,14 @@ def test_velocity_over_a_missed_state_is_not_doubled(regressor) -> None:
     for k in [*range(0, 50), 51]:  # state 50 never arrives
         c.step(k * 1e-3, Q0 + rate * k * 1e-3, np.zeros(3), None)
     # the step after the gap: Euler over 2 ms (over 1 ms it would read 2 x rate)
-    assert np.allclose(c._qd, rate, rtol=0.02), c._qd
+    assert np.allclose(c._s.qd, rate, rtol=0.02), c._s.qd
 
 
 # ------------------------------------------------------------------ bad input, the envelope
 def _finite_state(c: VisualForceController) -> bool:
     """Every estimate, filter and integrator of the core is finite."""
-    scalars = (c._dF, c._I_F, c._I_sgn_F, *c._I_s, *c._I_sgn_s, *c._S_s0, c._S_F0)
-    arrays = (c.theta_hat, c._qd, c._offset_rate, c._f_last, c._bias, c._lam_buf)
+    scalars = (c._s.dF, c._s.I_F, c._s.I_sgn_F, *c._s.I_s, *c._s.I_sgn_s, *c._s.S_s0, c._s.S_F0)
+    arrays = (c.theta_hat, c._s.qd, c._s.offset_rate, c._s.f_last, c._s.bias, c._s.lam_buf)
     return all(map(math.isfinite, scalars)) and all(np.all(np.isfinite(a)) for a in arrays)
 
 

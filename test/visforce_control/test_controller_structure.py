@@ -144,5 +144,5 @@ def test_orthogonalization_holds_on_the_controllers_signals(regressor, phase, st
         c.vision(t - cfg.dt, c.model.image(q))
         out = c.step(t, q, _reading(lam if contact else 0.0, q), des)
         assert out.in_contact == contact
-        _check(c, out, q, c._qd.copy(), phase)
+        _check(c, out, q, c._s.qd.copy(), phase)
         assert (out.phase == PHASE_CONSTRAINED) == contact, (phase, out.phase)

@@ -27,7 +27,7 @@ class BaselineController(VisualForceController):
     def _law(self, t, q, qd, lam, des) -> Output:
         m = self.model
         J = m.jacobian(q)
-        x_s = m.image(q) + self._offset
+        x_s = m.image(q) + self._s.offset
         x_s_dot = m.A @ J @ qd
         dx, dxd = x_s - des.x_sd, x_s_dot - des.x_sd_dot
         A_inv = np.linalg.inv(m.A)
@@ -43,7 +43,7 @@ class BaselineController(VisualForceController):
             F = F - push * n  # the tip pushes on the wall along -n
         else:
             self._I_f = 0.0
-        self._constrained = des.constrained
+        self._s.constrained = des.constrained
         tau = J.T @ F - JOINT_DAMPING * qd
         return Output(
             tau=tau,
@@ -54,3 +54,5 @@ class BaselineController(VisualForceController):
             lambda_meas=lam,
             delta_lambda=d_lam,
         )
+
+    _law_fast = _law  # one form: the step calls _law_fast

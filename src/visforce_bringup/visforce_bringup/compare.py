@@ -13,7 +13,7 @@ over the draws (median, worst, and how many meet every target), never on one run
 
   Theorem 2 (config)               config/controller.yaml: the law with the LuGre compensator
   Theorem 1 (same gains)           without it
-  Theorem 2, Table I gains         the paper's gains as printed
+  Theorem 2, Table I gains         the paper's gains as printed (the preset table_i)
   baseline PD image + PI force     no model, no adaptation
   Gamma = 0                        the same law without adaptation (theta_hat stays 0)
   30 % error, adaptive / Gamma = 0 the estimates off by 30 % instead of 10 %
@@ -38,10 +38,10 @@ from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
-import yaml
 
 from visforce_bringup.episode import EpisodeConfig, default_task_file, run_episode
-from visforce_control.constrained_control import ControllerConfig
+from visforce_control.constrained_control import PRESETS, ControllerConfig
+from visforce_runtime.spec import read_params_file
 
 # the targets of `make demo` and of every draw (README, Results)
 TARGETS = {
@@ -71,18 +71,14 @@ ADDITIONS = (
     ("bumpless engagement", {"engage_tau_s": 0.0}),
     ("camera-corrected velocity", {"offset_rate_tau_s": 0.0}),
 )
-TABLE_I = dict(
-    K_d=(20.0, 1.65), alpha=5.0, beta=0.1, eta=0.3, gamma_s1=0.1, gamma_s2=0.1,
-    gamma_F1=0.01, gamma_F2=0.01, Gamma=0.01, kappa_s=20.0, kappa_F=20.0,
-)  # fmt: skip
 
 
 def config_from_yaml(path: Path) -> ControllerConfig:
-    """The controller's gains from its ros__parameters file (config/controller.yaml)."""
-    doc = yaml.safe_load(path.read_text())["controller"]["ros__parameters"]
-    fields = ControllerConfig.__dataclass_fields__
-    kw = {k: tuple(v) if isinstance(v, list) else v for k, v in doc.items() if k in fields}
-    return ControllerConfig(**kw)
+    """The controller's config from its ros__parameters file (config/controller.yaml), read as
+    the node reads it: the ``controller`` section (rcl's matching) through
+    ``ControllerConfig.from_params``, the conversion the node applies to its declared values
+    (the node's own keys, clock_mode ..., are not the core's)."""
+    return ControllerConfig.from_params(read_params_file(path, "controller"), strict=False)
 
 
 def meets_targets(m: dict) -> bool:
@@ -200,7 +196,7 @@ def main(argv: list[str] | None = None) -> int:
     variants: list[tuple[str, dict]] = [
         ("Theorem 2 (config)", {}),
         ("Theorem 1 (same gains)", {"theorem": 1}),
-        ("Theorem 2, Table I gains", TABLE_I),
+        ("Theorem 2, Table I gains", PRESETS["table_i"]),
         ("baseline PD image + PI force", {"baseline": True}),
         ("Gamma = 0 (no adaptation)", {"Gamma": 0.0}),
         ("30 % error, adaptive", {"estimate_error": 0.3}),

@@ -90,7 +90,7 @@ latched damping stop). Nothing here imports rclpy.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -99,6 +99,7 @@ from visforce_control.trajectory import PHASE_APPROACH as TRAJECTORY_APPROACH
 from visforce_control.trajectory import PHASE_CONSTRAINED as TRAJECTORY_CONSTRAINED
 from visforce_models.filters import Butterworth2
 from visforce_models.planar import ArmCameraModel
+from visforce_runtime.spec import P, SpecError, specified
 
 PHASE_INIT, PHASE_FREE, PHASE_CONTACT, PHASE_CONSTRAINED, PHASE_HOLD, PHASE_STOP = range(6)
 PHASE_NAMES = ("INIT", "FREE", "CONTACT", "CONSTRAINED", "HOLD", "STOP")
@@ -109,131 +110,163 @@ DET_MIN = 1e-4  # [m^2] |det J_hat| floor (|sin q2| ~ 1e-3): the law stays finit
 THETA_MAX = 1e4  # |theta_hat| bound: a finiteness guard far outside any plausible estimate
 
 
-@dataclass(frozen=True)
+#: One row per field of :class:`ControllerConfig`, defaults from Table I of Dean-Leon et al.
+#: (the gains) and the experimental setup of their section X; the controller node declares
+#: exactly these as its parameters (``ControllerConfig.params()``).
+# fmt: off
+CONTROLLER_SPEC = (
+    P("theorem", 2, "control law: 1 = Theorem 1, eqs. (27)-(28); 2 = Theorem 2, the same law "
+      "with the LuGre friction compensator, eqs. (32)-(33)", 1, 2),
+    P("K_d", (20.0, 1.65), "feedback gain diag(K_d) on the joint error surface S_q, eq. (27)",
+      0.0, 500.0, length=2, unit="N m s/rad"),
+    P("alpha", 5.0, "position gain of the visual manifold S_s = delta_x_s_dot + alpha "
+      "delta_x_s, eq. (13)", 0.0, 100.0, unit="1/s"),
+    P("beta", 0.1, "gain of the force reference beta J_phi^T q_dot_rf in the nominal joint "
+      "reference and of the force feedback's beta J_phi^T terms, eqs. (12), (27)",
+      0.0, 10.0, unit="rad/s per N s"),
+    P("eta", 0.3, "weight of the force integral Delta F and of int sgn(S_Fdelta) in the force "
+      "feedback, eq. (27)", 0.0, 10.0, unit="1/s"),
+    P("gamma_s1", 0.1, "integral gain of S_sdelta in the visual reference x_r_dot, eq. (13)",
+      0.0, 100.0, unit="1/s"),
+    P("gamma_s2", 0.1, "gain of int sgn(S_sdelta) (the sliding-mode term) in the visual "
+      "reference x_r_dot, eq. (13)", 0.0, 100.0, unit="px/s^2"),
+    P("gamma_F1", 0.01, "integral gain of S_Fdelta in the force reference q_dot_rf, eq. (14)",
+      0.0, 100.0, unit="1/s"),
+    P("gamma_F2", 0.01, "gain of int sgn(S_Fdelta) (the sliding-mode term) in the force "
+      "reference q_dot_rf, eq. (14)", 0.0, 100.0, unit="N"),
+    P("Gamma", 0.01, "adaptation gain of theta_hat_dot = -Gamma Y^T S_q, eq. (28) (Theorem 2: "
+      "eq. (33)); Gamma = diag(Gamma x Gamma_scale of each regressor column's group)",
+      0.0, 1000.0),
+    P("Gamma_scale", (1.0, 1.0, 1.0, 1.0), "factor of Gamma per regressor group: inertial "
+      "base parameters, contact viscous B_t, joint viscous sigma_12, LuGre Y_f (the last two "
+      "Theorem 2 only), eqs. (28), (33)", 0.0, 1e6, length=4),
+    P("kappa_s", 20.0, "decay rate of S_sd = S_s(t0) exp(-kappa_s (t - t0)), eq. (13)",
+      0.0, 1000.0, unit="1/s"),
+    P("kappa_F", 20.0, "decay rate of S_Fd = S_F(t0) exp(-kappa_F (t - t0)), eq. (14)",
+      0.0, 1000.0, unit="1/s"),
+    P("v_s", 50.0, "slope of tanh(v_s S_sdelta), the continuous stand-in for sgn in the "
+      "visual reference's derivative, eqs. (21), (23)", 1e-3, 1e4, unit="s/px"),
+    P("v_f", 50.0, "slope of tanh(v_f S_Fdelta) in the force reference's derivative, "
+      "eqs. (21), (24), and in the force feedback (mu of eq. (32))", 1e-3, 1e4,
+      unit="1/(N s)"),
+    P("xi_f", 50.0, "slope of tanh(xi_f S_q) in the LuGre compensator's regressor Y_f, "
+      "eq. (31)", 1e-3, 1e4, unit="s/rad"),
+    P("tau_limit", (7.16, 3.82), "drive peak torques: the command is clipped to "
+      "+-tau_limit", 0.01, 100.0, length=2, unit="N m"),
+    P("dt", 0.001, "control period", 1e-4, 0.01, unit="s"),
+    P("velocity_cutoff_hz", 20.0, "cut-off of the 2nd-order Butterworth on the "
+      "Euler-differenced encoder angles (section X-A: 20 Hz)", 1.0, 400.0, unit="Hz"),
+    P("force_cutoff_hz", 0.0, "cut-off of a 2nd-order low-pass on the measured normal force "
+      "lambda (0: off)", 0.0, 400.0, unit="Hz"),
+    P("init_time_s", 0.3, "INIT: the JR3 bias is zeroed under the joint PD hold this long "
+      "(theta_hat = 0)", 0.0, 10.0, unit="s"),
+    P("hold_kp", (150.0, 15.0), "proportional gains of the high-gain joint PD hold of INIT",
+      0.0, 5000.0, length=2, unit="N m/rad"),
+    P("hold_kd", (8.0, 0.8), "damping gains of the joint PD hold of INIT", 0.0, 500.0,
+      length=2, unit="N m s/rad"),
+    P("contact_on_N", 1.0, "contact is detected when the normal force lambda stays above this "
+      "for contact_on_samples steps", 0.0, 100.0, unit="N"),
+    P("contact_on_samples", 5, "steps above contact_on_N that detect contact", 1, 10000,
+      unit="steps"),
+    P("contact_off_N", 0.2, "contact is lost when lambda stays below this (below contact_on_N: "
+      "hysteresis) for contact_off_samples steps", 0.0, 100.0, unit="N"),
+    P("contact_off_samples", 50, "steps below contact_off_N that lose contact", 1, 10000,
+      unit="steps"),
+    P("min_contact_force_N", 0.5, "contact floor: force-controlled phases track "
+      "max(lambda_d, this + contact_force_per_px_s |x_sd_dot|) (0: off)", 0.0, 50.0,
+      unit="N"),
+    P("contact_force_per_px_s", 0.0, "growth of the contact floor with the desired image "
+      "speed |x_sd_dot| (a sliding preload)", 0.0, 10.0, unit="N/(px/s)"),
+    P("engage_tau_s", 0.0, "bumpless engagement: when the force terms come on, the tracked "
+      "force blends from the measured lambda(t0) into lambda_d with this time constant "
+      "(0: off)", 0.0, 10.0, unit="s"),
+    P("seek_speed_px_s", 0.0, "seek: a constrained phase without contact moves the desired "
+      "depth into the wall at this image speed, at most SEEK_DEPTH_PX (3 px) beyond the "
+      "designer's (0: off)", 0.0, 100.0, unit="px/s"),
+    P("force_from_approach", False, "contact in the designer's approach phases switches the "
+      "force terms on there too, tracking the contact floor (false: constrained phases "
+      "only)"),
+    P("force_limit_N", 40.0, "latched STOP when lambda stays above this for "
+      "force_limit_samples steps", 0.1, 200.0, unit="N"),
+    P("force_limit_samples", 20, "steps beyond force_limit_N or -reverse_force_limit_N before "
+      "the STOP (touchdown spikes are shorter)", 1, 10000, unit="steps"),
+    P("reverse_force_limit_N", 5.0, "latched STOP when lambda stays below minus this (the wall "
+      "pulls: the tip on its far side, or a sensor fault)", 0.1, 200.0, unit="N"),
+    P("wrench_range_N", 200.0, "the JR3's rated range: a force component beyond it is a "
+      "fault, refused", 1.0, 10000.0, unit="N"),
+    P("image_size", (640.0, 480.0), "desired-trajectory envelope: image width and height, "
+      "x_sd must lie in the image", 1.0, 100000.0, length=2, unit="px"),
+    P("workspace_px", (0.0, 0.0, 639.0, 479.0), "desired-trajectory envelope: the box "
+      "(u_min, v_min, u_max, v_max) x_sd must lie in (the reach cannot be checked through the "
+      "uncertain camera model); default: the whole image", 0.0, 100000.0, length=4,
+      unit="px"),
+    P("desired_speed_max_px_s", 300.0, "desired-trajectory envelope: largest |x_sd_dot| (the "
+      "paper task: < 100)", 1.0, 100000.0, unit="px/s"),
+    P("desired_accel_max_px_s2", 5000.0, "desired-trajectory envelope: largest |x_sd_ddot| "
+      "(the paper task: < 200)", 1.0, 1e7, unit="px/s^2"),
+    P("desired_jump_px", 5.0, "desired-trajectory envelope: x_sd may move "
+      "desired_speed_max_px_s dt + this between samples", 0.0, 10000.0, unit="px"),
+    P("desired_force_rate_max_N_s", 200.0, "desired-trajectory envelope: largest "
+      "|lambda_d_dot|", 0.0, 1e6, unit="N/s"),
+    P("stop_damping", (4.0, 0.4), "joint damping of the STOP: tau = -stop_damping q_dot",
+      0.0, 100.0, length=2, unit="N m s/rad"),
+    P("vision_timeout_s", 0.15, "vision older than this: HOLD (the reference freezes, x_s "
+      "from the encoders)", 0.001, 10.0, unit="s"),
+    P("offset_rate_tau_s", 0.0, "camera-corrected image velocity: time constant of the "
+      "low-pass on the camera offset's drift rate added to x_s_dot (0: off)", 0.0, 10.0,
+      unit="s"),
+    P("surface_normal", (1.0, 0.0), "unit normal n of the wall n . x_b = x_w in the base frame, "
+      "into free space; phi(q) = n . f_hat(q) - x_w (section VI)", -1.0, 1.0, length=2),
+    P("estimate_error", 0.1, "fraction by which the estimates of l1, l2, alpha_s, h, theta, "
+      "beta_s are off (section X: 10 %)", 0.0, 0.5),
+    P("estimate_signs", (1.0, -1.0, 1.0, 1.0, -1.0, 1.0), "sign of each estimate's error, in "
+      "the order l1, l2, alpha_s, h, theta, beta_s (+1: over, -1: under)", -1.0, 1.0,
+      length=6),
+)
+# fmt: on
+
+#: Named gain sets: overrides of :class:`ControllerConfig` fields (``ControllerConfig.preset``).
+#: ``table_i``: the gains of Table I of Dean-Leon et al. as printed (the defaults above).
+PRESETS: dict[str, dict[str, object]] = {
+    "table_i": {
+        "K_d": (20.0, 1.65),
+        "alpha": 5.0,
+        "beta": 0.1,
+        "eta": 0.3,
+        "gamma_s1": 0.1,
+        "gamma_s2": 0.1,
+        "gamma_F1": 0.01,
+        "gamma_F2": 0.01,
+        "Gamma": 0.01,
+        "kappa_s": 20.0,
+        "kappa_F": 20.0,
+    },
+}
+
+
+@specified(CONTROLLER_SPEC)
 class ControllerConfig:
-    """Gains (Table I defaults) and limits. Units: image px, N, rad, s."""
-
-    theorem: int = 2  # 1: eqs. (27)-(28); 2: with the LuGre compensator, eqs. (32)-(33)
-    K_d: tuple[float, float] = (20.0, 1.65)  # [N m s/rad] (27)
-    alpha: float = 5.0  # [1/s] (13)
-    beta: float = 0.1  # force-reference gain (12)
-    eta: float = 0.3  # (27)
-    gamma_s1: float = 0.1  # (13)
-    gamma_s2: float = 0.1  # (13)
-    gamma_F1: float = 0.01  # (14)
-    gamma_F2: float = 0.01  # (14)
-    Gamma: float = 0.01  # adaptation gain (28): Gamma = diag(Gamma * Gamma_scale per group)
-    # per regressor group: inertial base parameters, contact viscous B_t, joint viscous
-    # sigma_12 (Theorem 2), LuGre Y_f (Theorem 2)
-    Gamma_scale: tuple[float, float, float, float] = (1.0, 1.0, 1.0, 1.0)
-    kappa_s: float = 20.0  # (13) S_sd decay [1/s]
-    kappa_F: float = 20.0  # (14) S_Fd decay [1/s]
-    v_s: float = 50.0  # tanh slope of the visual split (21)
-    v_f: float = 50.0  # tanh slope of the force split (21), also mu of (32)
-    xi_f: float = 50.0  # tanh slope of the LuGre regressor (31)
-    tau_limit: tuple[float, float] = (7.16, 3.82)  # [N m] drive peak torques
-    dt: float = 0.001  # [s] control period
-    velocity_cutoff_hz: float = 20.0  # Butterworth on the Euler-differenced encoders
-    force_cutoff_hz: float = 0.0  # 2nd-order low-pass on lambda (0: off)
-    init_time_s: float = 0.3  # JR3 bias zeroing under the PD hold
-    hold_kp: tuple[float, float] = (150.0, 15.0)  # [N m/rad] high-gain joint PD (INIT)
-    hold_kd: tuple[float, float] = (8.0, 0.8)  # [N m s/rad]
-    contact_on_N: float = 1.0  # contact detected above this normal force ...
-    contact_on_samples: int = 5  # ... for this many steps
-    contact_off_N: float = 0.2  # contact lost below this ...
-    contact_off_samples: int = 50  # ... for this many steps
-    min_contact_force_N: float = 0.5  # constrained phases track max(lambda_d, this ...
-    contact_force_per_px_s: float = 0.0  # ... + this * |x_sd_dot|) [N per px/s] (sliding)
-    engage_tau_s: float = 0.0  # [s] force law on: lambda_d starts at lambda (0: off)
-    seek_speed_px_s: float = 0.0  # constrained phase without contact: seek the wall [px/s]
-    force_from_approach: bool = False  # force terms on at contact in approach phases too
-    force_limit_N: float = 40.0  # stop above this normal force ...
-    force_limit_samples: int = 20  # ... for this many steps (touchdown spikes are shorter)
-    reverse_force_limit_N: float = 5.0  # stop below minus this (the wall pulls: far side)
-    wrench_range_N: float = 200.0  # [N] the JR3's rated range: a reading beyond is a fault
-    # the desired-trajectory envelope (see Desired): outside it the controller holds the last
-    # sample inside, at rest, and says why
-    image_size: tuple[float, float] = (640.0, 480.0)  # [px] x_sd must lie in the image ...
-    # ... and in the workspace, a box in the image (u_min, v_min, u_max, v_max) [px]: the
-    # reach cannot be checked through the uncertain camera model (at 30 % error its map puts
-    # points of the task a metre from the base); default: the whole image
-    workspace_px: tuple[float, float, float, float] = (0.0, 0.0, 639.0, 479.0)
-    desired_speed_max_px_s: float = 300.0  # [px/s] |x_sd_dot| (the paper task: < 100)
-    desired_accel_max_px_s2: float = 5000.0  # [px/s^2] |x_sd_ddot| (the paper task: < 200)
-    desired_jump_px: float = 5.0  # [px] x_sd may move speed_max dt + this between samples
-    desired_force_rate_max_N_s: float = 200.0  # [N/s] |lambda_d_dot|
-    stop_damping: tuple[float, float] = (4.0, 0.4)  # [N m s/rad] in STOP
-    vision_timeout_s: float = 0.15  # vision older than this -> HOLD
-    offset_rate_tau_s: float = 0.0  # low-pass of the camera offset's drift rate (0: not used)
-    surface_normal: tuple[float, float] = (1.0, 0.0)  # n: base frame, into free space
-    estimate_error: float = 0.1  # fraction on l1, l2, alpha_s, h, theta, beta_s
-    estimate_signs: tuple[float, ...] = (1.0, -1.0, 1.0, 1.0, -1.0, 1.0)
-
-    RANGES = {  # name: (lo, hi), checked by validate() and by the node's parameters
-        "theorem": (1, 2),
-        "alpha": (0.0, 100.0),
-        "beta": (0.0, 10.0),
-        "eta": (0.0, 10.0),
-        "gamma_s1": (0.0, 100.0),
-        "gamma_s2": (0.0, 100.0),
-        "gamma_F1": (0.0, 100.0),
-        "gamma_F2": (0.0, 100.0),
-        "Gamma": (0.0, 1000.0),
-        "Gamma_scale": (0.0, 1e6),
-        "kappa_s": (0.0, 1000.0),
-        "kappa_F": (0.0, 1000.0),
-        "v_s": (1e-3, 1e4),
-        "v_f": (1e-3, 1e4),
-        "xi_f": (1e-3, 1e4),
-        "K_d": (0.0, 500.0),
-        "tau_limit": (0.01, 100.0),
-        "dt": (1e-4, 0.01),
-        "velocity_cutoff_hz": (1.0, 400.0),
-        "force_cutoff_hz": (0.0, 400.0),
-        "init_time_s": (0.0, 10.0),
-        "hold_kp": (0.0, 5000.0),
-        "hold_kd": (0.0, 500.0),
-        "contact_on_N": (0.0, 100.0),
-        "contact_on_samples": (1, 10000),
-        "contact_off_N": (0.0, 100.0),
-        "contact_off_samples": (1, 10000),
-        "force_limit_N": (0.1, 200.0),
-        "min_contact_force_N": (0.0, 50.0),
-        "contact_force_per_px_s": (0.0, 10.0),
-        "engage_tau_s": (0.0, 10.0),
-        "seek_speed_px_s": (0.0, 100.0),
-        "force_from_approach": (0, 1),
-        "force_limit_samples": (1, 10000),
-        "reverse_force_limit_N": (0.1, 200.0),
-        "wrench_range_N": (1.0, 10000.0),
-        "image_size": (1.0, 100000.0),
-        "workspace_px": (0.0, 100000.0),
-        "desired_speed_max_px_s": (1.0, 100000.0),
-        "desired_accel_max_px_s2": (1.0, 1e7),
-        "desired_jump_px": (0.0, 10000.0),
-        "desired_force_rate_max_N_s": (0.0, 1e6),
-        "stop_damping": (0.0, 100.0),
-        "vision_timeout_s": (0.001, 10.0),
-        "offset_rate_tau_s": (0.0, 10.0),
-        "surface_normal": (-1.0, 1.0),
-        "estimate_error": (0.0, 0.5),
-        "estimate_signs": (-1.0, 1.0),
-    }
+    """Gains (Table I defaults) and limits, one field per row of :data:`CONTROLLER_SPEC`.
+    Units: image px, N, rad, s."""
 
     def validate(self) -> None:
-        """Raise ValueError naming the first out-of-range field."""
-        for f in fields(self):
-            if f.name not in self.RANGES:
-                continue
-            lo, hi = self.RANGES[f.name]
-            value = getattr(self, f.name)
-            for v in value if isinstance(value, tuple) else (value,):
-                if not (isinstance(v, int | float) and math.isfinite(v) and lo <= v <= hi):
-                    raise ValueError(f"{f.name}: {value!r} is outside [{lo}, {hi}]")
+        """Raise ValueError (:class:`~visforce_runtime.spec.SpecError`) naming the first field
+        outside its range, then the cross-field checks."""
+        self.check_ranges()
         if self.contact_off_N >= self.contact_on_N:
-            raise ValueError("contact_off_N must be below contact_on_N (hysteresis)")
+            raise SpecError("contact_off_N must be below contact_on_N (hysteresis)")
         if abs(math.hypot(*self.surface_normal) - 1.0) > 1e-6:
-            raise ValueError(f"surface_normal: {self.surface_normal} must be a unit vector")
+            raise SpecError(f"surface_normal: {self.surface_normal} must be a unit vector")
+
+    @classmethod
+    def preset(cls, name: str, base: ControllerConfig | None = None) -> ControllerConfig:
+        """``base`` (default: the defaults) with the gains of preset ``name`` (:data:`PRESETS`),
+        validated; an unknown name raises :class:`~visforce_runtime.spec.SpecError`."""
+        if name not in PRESETS:
+            raise SpecError(f"preset '{name}': not one of {', '.join(sorted(PRESETS))}")
+        cfg = replace(cls() if base is None else base, **PRESETS[name])
+        cfg.validate()
+        return cfg
 
 
 @dataclass
@@ -310,15 +343,94 @@ def _sign(x: float) -> float:
     return (x > 0.0) - (x < 0.0)
 
 
-def _inv2(M: np.ndarray) -> np.ndarray:
+def _inv2(M: np.ndarray, det_min: float = 0.0) -> np.ndarray:
+    """M^-1 of a 2x2 matrix by its adjugate, |det M| floored at ``det_min`` (if > 0)."""
     a, b, c, d = M[0, 0], M[0, 1], M[1, 0], M[1, 1]
     det = a * d - b * c
+    if det_min > 0.0:
+        det = math.copysign(max(abs(det), det_min), det)
     return np.array([[d, -b], [-c, a]]) / det
+
+
+@dataclass(slots=True)
+class ControllerState:
+    """Everything a run of :class:`VisualForceController` accumulates, and its ``reset()``
+    starts afresh: the estimate theta_hat, filters, the encoder history, the camera offset,
+    the manifolds' t0 and integrators, contact and supervision, the desired-sample envelope.
+    The 2-vectors the 1 kHz law updates are Python lists and tuples (it works on scalars: see
+    :meth:`VisualForceController._law_fast`)."""
+
+    theta_hat: np.ndarray  # theta_hat(t0) = 0 (section X)
+    vel: Butterworth2  # the velocity estimate's low-pass (section X-A)
+    flt: Butterworth2 | None  # lambda's low-pass (None: off)
+    # sensing
+    lam_buf: np.ndarray = field(default_factory=lambda: np.zeros(1))
+    f_last: np.ndarray = field(default_factory=lambda: np.zeros(3))  # last finite JR3 force
+    qd: np.ndarray = field(default_factory=lambda: np.zeros(2))  # filtered joint velocity
+    q_prev: np.ndarray | None = None
+    k_prev: int = 0
+    q_hist: np.ndarray = field(default_factory=lambda: np.zeros((HISTORY, 2)))
+    k_hist: np.ndarray = field(default_factory=lambda: np.full(HISTORY, -1, np.int64))
+    t_hist: np.ndarray = field(default_factory=lambda: np.zeros(HISTORY))
+    offset: np.ndarray | None = None  # r = x_s_cam - x_s_hat(q) at the last frame
+    offset_rate: np.ndarray = field(default_factory=lambda: np.zeros(2))  # low-passed dr/dt
+    t_offset: float = -math.inf  # capture time of the last offset
+    t_vision: float = -math.inf
+    q_hold: np.ndarray | None = None  # the INIT hold's joint angles
+    t_first: float = 0.0  # [s] time of the first step
+    bias_sum: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    bias_n: int = 0
+    bias: np.ndarray = field(default_factory=lambda: np.zeros(3))  # the JR3 bias
+    # visual manifold, eq. (13)
+    t_start: float | None = None  # first step after INIT (visual t0)
+    S_s0: tuple[float, float] = (0.0, 0.0)  # S_s(t0)
+    I_s: list[float] = field(default_factory=lambda: [0.0, 0.0])  # int S_s_delta
+    I_sgn_s: list[float] = field(default_factory=lambda: [0.0, 0.0])  # int sign(S_s_delta)
+    z_seek: float | None = None  # [px] seek: the desired depth along the image normal
+    # force manifold, eq. (14)
+    constrained: bool = False  # the force terms act (this step's phase)
+    t0_F: float = 0.0  # t0 of the force manifold
+    dF: float = 0.0  # Delta F = int Delta lambda
+    S_F0: float = 0.0
+    engage_lam: float = 0.0  # [N] measured lambda when the force law came on
+    I_F: float = 0.0  # int S_F_delta
+    I_sgn_F: float = 0.0  # int sign(S_F_delta)
+    # contact detection and the force supervision
+    contact: bool = False
+    on_count: int = 0
+    off_count: int = 0
+    limit_count: int = 0
+    stopped: bool = False
+    stop_reason: str = ""
+    # the desired-trajectory envelope, and HOLD
+    admitted: Desired | None = None  # the last desired sample inside the envelope
+    held: Desired | None = None  # that sample at rest, while samples are refused
+    t_desired: float | None = None  # time of the previous desired sample
+    desired_reason: str = ""  # why the current desired sample is refused ("" = followed)
+    rejected_desired: int = 0  # desired samples refused since reset
+    hold: Desired | None = None  # the reference frozen while vision is stale
+    last_desired: Desired | None = None
+
+    @classmethod
+    def start(cls, cfg: ControllerConfig, n_params: int) -> ControllerState:
+        """The state of a run before its first step."""
+        dt = cfg.dt
+        flt = Butterworth2(cfg.force_cutoff_hz, dt, 1) if cfg.force_cutoff_hz > 0 else None
+        return cls(np.zeros(n_params), Butterworth2(cfg.velocity_cutoff_hz, dt, 2), flt)
 
 
 class VisualForceController:
     """One instance per run. Call :meth:`vision` for each camera measurement and
-    :meth:`step` once per control period; both are cheap (see ``controller_bench``)."""
+    :meth:`step` once per control period; both are cheap (see ``controller_bench``).
+
+    The law of eqs. (10)-(33) is written twice: :meth:`_law` in numpy matrices as the paper
+    writes it (the reference), and :meth:`_law_fast`, the same arithmetic on scalars, which
+    the step calls (a numpy call costs about 1 us at this size). Both take the same inputs,
+    make the same changes to the state and return the same :class:`Output`;
+    ``test/visforce_control/test_controller_law_forms.py`` holds them to 1e-12 in every phase.
+    The run's state is one :class:`ControllerState`, ``self._s``; the constants the law reads
+    from the configuration and the model are cached on the controller (:meth:`_cache_model`).
+    """
 
     def __init__(
         self, config: ControllerConfig | None = None, regressor: BaseRegressor | None = None
@@ -343,73 +455,49 @@ class VisualForceController:
         new = replace(self.cfg, **changes)
         new.validate()
         self.cfg = new
-        self._n = np.asarray(new.surface_normal, float)
-        self._Kd = np.asarray(new.K_d, float)
-        self._lim = np.asarray(new.tau_limit, float)
         if {"estimate_error", "estimate_signs"} & changes.keys():
             self.model = ArmCameraModel.perturbed(new.estimate_error, new.estimate_signs)
         if "theorem" in changes and len(self.theta_hat) != self.n_params:
-            self.theta_hat = np.zeros(self.n_params)
+            self._s.theta_hat = np.zeros(self.n_params)
         self._cache_model()
 
     def _cache_model(self) -> None:
-        """Constants of the 1 kHz law: A = alpha_h R(theta), its inverse, the Y buffer."""
+        """Constants of the law from the configuration and the model: n, K_d, the torque
+        limits, A = alpha_h R(theta) and its inverse, Gamma, the Y buffer of the 1 kHz law."""
+        c, p = self.cfg, self.Y_dyn.p
+        self._n = np.asarray(c.surface_normal, float)
+        self._Kd = np.asarray(c.K_d, float)
+        self._lim = np.asarray(c.tau_limit, float)
         A = self.model.A
         self._A = tuple(float(x) for x in A.ravel())
         self._A_inv = tuple(float(x) for x in _inv2(A).ravel())
         self._Y = np.zeros((2, self.n_params))
-        c, p = self.cfg, self.Y_dyn.p
         sizes = (p, 3, 2, 4) if c.theorem == 2 else (p, 3)
-        self._Gamma_dt = c.Gamma * c.dt * np.repeat(np.asarray(c.Gamma_scale[: len(sizes)]), sizes)
+        scale = np.repeat(np.asarray(c.Gamma_scale[: len(sizes)]), sizes)
+        self._Gamma = np.diag(c.Gamma * scale)  # Gamma of eqs. (28), (33)
+        self._Gamma_dt = c.Gamma * c.dt * scale  # its diagonal times dt, for the 1 kHz law
 
     def reset(self) -> None:
-        c = self.cfg
+        """A new run: the state as before the first step (theta_hat = 0)."""
         self._cache_model()
-        self._n = np.asarray(c.surface_normal, float)
-        self._Kd = np.asarray(c.K_d, float)
-        self._lim = np.asarray(c.tau_limit, float)
-        self.theta_hat = np.zeros(self.n_params)  # theta_hat(t0) = 0 (section X)
-        self._vel = Butterworth2(c.velocity_cutoff_hz, c.dt, 2)
-        self._flt = Butterworth2(c.force_cutoff_hz, c.dt, 1) if c.force_cutoff_hz > 0 else None
-        self._lam_buf = np.zeros(1)
-        self._f_last = np.zeros(3)  # the last finite JR3 force (a non-finite one is replaced)
-        self._qd = np.zeros(2)
-        self._q_prev: np.ndarray | None = None
-        self._k_prev = 0
-        self._q_hist = np.zeros((HISTORY, 2))
-        self._k_hist = np.full(HISTORY, -1, np.int64)
-        self._t_hist = np.zeros(HISTORY)
-        self._offset: np.ndarray | None = None  # r = x_s_cam - x_s_hat(q) at the last frame
-        self._offset_rate = np.zeros(2)  # low-passed d r / d t [px/s]
-        self._t_offset = -math.inf  # capture time of the last offset
-        self._t_vision = -math.inf
-        self._q_hold: np.ndarray | None = None
-        self._t_first = 0.0  # [s] time of the first step
-        self._bias_sum, self._bias_n = np.zeros(3), 0
-        self._bias = np.zeros(3)
-        self._t_start: float | None = None  # first step after INIT (visual t0)
-        self._S_s0 = (0.0, 0.0)
-        self._I_s = [0.0, 0.0]  # int S_s_delta (13)
-        self._I_sgn_s = [0.0, 0.0]  # int sign(S_s_delta) (13)
-        self._constrained = False
-        self._t0_F = 0.0
-        self._dF = 0.0  # Delta F = int Delta lambda (14)
-        self._S_F0 = 0.0
-        self._engage_lam = 0.0  # [N] measured lambda when the force law came on
-        self._I_F = 0.0  # int S_F_delta (14)
-        self._I_sgn_F = 0.0  # int sign(S_F_delta) (14)
-        self._contact = False
-        self._on_count = self._off_count = self._limit_count = 0
-        self._stopped = False
-        self.stop_reason = ""
-        self._admitted: Desired | None = None  # the last desired sample inside the envelope
-        self._held: Desired | None = None  # that sample at rest, while samples are refused
-        self._t_desired: float | None = None  # time of the previous desired sample
-        self.desired_reason = ""  # why the current desired sample is refused ("" = followed)
-        self.rejected_desired = 0  # desired samples refused since reset
-        self._hold: Desired | None = None
-        self._last_desired: Desired | None = None
-        self._z_seek: float | None = None  # [px] seek: the desired depth along i
+        self._s = ControllerState.start(self.cfg, self.n_params)
+
+    # the state the node and the reports read
+    @property
+    def theta_hat(self) -> np.ndarray:
+        return self._s.theta_hat
+
+    @property
+    def stop_reason(self) -> str:
+        return self._s.stop_reason
+
+    @property
+    def desired_reason(self) -> str:
+        return self._s.desired_reason
+
+    @property
+    def rejected_desired(self) -> int:
+        return self._s.rejected_desired
 
     # ---- sensors ---------------------------------------------------------------------------
     def vision(self, t_capture: float, x_s: np.ndarray) -> bool:
@@ -419,31 +507,32 @@ class VisualForceController:
         may skip states: the nearest stored reading of the steps around t_capture is used."""
         if not np.all(np.isfinite(x_s)):
             return False
+        s = self._s
         k = int(round(t_capture / self.cfg.dt))
         i, best = -1, self.cfg.dt * (1.0 + 1e-6)
         for kk in (k, k - 1, k + 1, k - 2, k + 2):  # on a tie the earlier candidate stays
             j = kk % HISTORY
-            if kk >= 0 and self._k_hist[j] == kk and abs(self._t_hist[j] - t_capture) < best:
-                i, best = j, abs(self._t_hist[j] - t_capture)
+            if kk >= 0 and s.k_hist[j] == kk and abs(s.t_hist[j] - t_capture) < best:
+                i, best = j, abs(s.t_hist[j] - t_capture)
         if i < 0:
             return False
-        offset = np.asarray(x_s, float) - self.model.image(self._q_hist[i])
-        tau, gap = self.cfg.offset_rate_tau_s, t_capture - self._t_offset
-        if tau > 0.0 and self._offset is not None and 0.0 < gap < 0.5:
+        offset = np.asarray(x_s, float) - self.model.image(s.q_hist[i])
+        tau, gap = self.cfg.offset_rate_tau_s, t_capture - s.t_offset
+        if tau > 0.0 and s.offset is not None and 0.0 < gap < 0.5:
             a = gap / (tau + gap)  # first-order low-pass of the offset drift rate
-            self._offset_rate += a * ((offset - self._offset) / gap - self._offset_rate)
-        self._offset, self._t_offset = offset, t_capture
-        self._t_vision = max(self._t_vision, t_capture)
+            s.offset_rate += a * ((offset - s.offset) / gap - s.offset_rate)
+        s.offset, s.t_offset = offset, t_capture
+        s.t_vision = max(s.t_vision, t_capture)
         return True
 
     def lose_vision(self) -> None:
         """The tracker reported LOST: treat vision as stale now."""
-        self._t_vision = -math.inf
-        self._offset_rate[:] = 0.0
+        self._s.t_vision = -math.inf
+        self._s.offset_rate[:] = 0.0
 
     def _normal_force(self, q: np.ndarray, f_sensor: np.ndarray) -> float:
         """lambda: the wall's normal force on the tip [N] from the JR3 (bias removed)."""
-        f = f_sensor - self._bias
+        f = f_sensor - self._s.bias
         c, s = math.cos(q[0] + q[1]), math.sin(q[0] + q[1])  # sensor frame = link 2
         fx, fy = c * f[0] - s * f[1], s * f[0] + c * f[1]
         return -(self._n[0] * fx + self._n[1] * fy)
@@ -461,7 +550,7 @@ class VisualForceController:
           camera model puts the tip now (``q``): the first sample of a task (after none or an
           idle one) must start there.
         """
-        c = self.cfg
+        c, s = self.cfg, self._s
         if des.invalid:
             return des.invalid
         x0, x1 = float(des.x_sd[0]), float(des.x_sd[1])
@@ -486,13 +575,13 @@ class VisualForceController:
             return f"desired: lambda_d {lam:.2f} N is outside [0, {c.force_limit_N}]"
         if abs(lam_dot) > c.desired_force_rate_max_N_s:
             return f"desired: |lambda_d_dot| {abs(lam_dot):.1f} N/s is above the limit"
-        ref, jump, gap = self._admitted, math.inf, 0.0
-        if ref is not None and self._t_desired is not None:
-            gap = max(t - self._t_desired, 0.0)
+        ref, jump, gap = s.admitted, math.inf, 0.0
+        if ref is not None and s.t_desired is not None:
+            gap = max(t - s.t_desired, 0.0)
             jump = math.hypot(x0 - float(ref.x_sd[0]), x1 - float(ref.x_sd[1]))
         if jump <= c.desired_speed_max_px_s * gap + c.desired_jump_px:
             return ""  # continues the admitted trajectory
-        if q is None or self._offset is None:
+        if q is None or s.offset is None:
             # no image of the tip yet: a task cannot be seen to start where the tip is (a
             # sample admitted now would be driven to once the camera comes in, from wherever
             # the arm is: a restarted controller or sim under a designer in mid-task)
@@ -501,7 +590,7 @@ class VisualForceController:
                 if ref is None
                 else f"desired: x_sd jumped {jump:.1f} px"
             )
-        tip = self.model.image(q) + self._offset
+        tip = self.model.image(q) + s.offset
         off = math.hypot(x0 - float(tip[0]), x1 - float(tip[1]))
         if off <= c.desired_jump_px:
             return ""  # starts where the tip is
@@ -512,22 +601,23 @@ class VisualForceController:
     def _admit(self, t: float, q: np.ndarray, des: Desired | None) -> Desired | None:
         """The sample to follow: ``des`` inside the envelope, else the last admitted one at
         rest (None before any: the INIT hold)."""
+        s = self._s
         if des is None or (not des.active and not des.invalid):
             # no task: the next one must start where the tip is
-            self._admitted, self._held, self.desired_reason = None, None, ""
+            s.admitted, s.held, s.desired_reason = None, None, ""
             return des
         reason = self.check_desired(t, des, q)
-        self._t_desired = t
+        s.t_desired = t
         if not reason:
-            self._admitted, self._held, self.desired_reason = des, None, ""
+            s.admitted, s.held, s.desired_reason = des, None, ""
             return des
-        self.rejected_desired += 1
-        self.desired_reason = reason
-        base = self._admitted
+        s.rejected_desired += 1
+        s.desired_reason = reason
+        base = s.admitted
         if base is None:
             return None
-        if self._held is None:
-            self._held = Desired(
+        if s.held is None:
+            s.held = Desired(
                 base.x_sd.copy(),
                 np.zeros(2),
                 np.zeros(2),
@@ -536,7 +626,7 @@ class VisualForceController:
                 base.constrained,
                 approach=base.approach,
             )
-        return self._held
+        return s.held
 
     # ---- the control step ------------------------------------------------------------------
     def step(self, t: float, q: np.ndarray, f_sensor: np.ndarray, des: Desired | None) -> Output:
@@ -544,45 +634,45 @@ class VisualForceController:
         ValueError: the caller answers nothing and the plant's watchdog acts), the JR3 force
         ``f_sensor`` (a non-finite one is replaced by the last finite one) and the desired
         sample ``des`` (held over when outside the envelope, :meth:`check_desired`)."""
-        c = self.cfg
+        c, s = self.cfg, self._s
         q = np.asarray(q, float)
         if not (math.isfinite(t) and math.isfinite(q[0]) and math.isfinite(q[1])):
             raise ValueError(f"step: t and q must be finite, got t={t}, q={q}")
         k = int(round(t / c.dt))
-        self._q_hist[k % HISTORY], self._k_hist[k % HISTORY] = q, k
-        self._t_hist[k % HISTORY] = t
-        if self._q_prev is None:
+        s.q_hist[k % HISTORY], s.k_hist[k % HISTORY] = q, k
+        s.t_hist[k % HISTORY] = t
+        if s.q_prev is None:
             qd_raw = np.zeros(2)
         else:  # Euler over the steps since the last state (more than one if states were missed)
-            qd_raw = (q - self._q_prev) / (max(1, k - self._k_prev) * c.dt)
-        self._q_prev, self._k_prev = q, k
-        qd = self._vel(qd_raw, self._qd)  # Euler + 2nd-order Butterworth (section X-A)
+            qd_raw = (q - s.q_prev) / (max(1, k - s.k_prev) * c.dt)
+        s.q_prev, s.k_prev = q, k
+        qd = s.vel(qd_raw, s.qd)  # Euler + 2nd-order Butterworth (section X-A)
 
-        if self._q_hold is None:
-            self._q_hold, self._t_first = q.copy(), t
+        if s.q_hold is None:
+            s.q_hold, s.t_first = q.copy(), t
         # INIT lasts init_time_s from the first step, on whatever clock t runs (sim time from
         # 0 in lockstep, wall time since 1970 in realtime)
-        initialising = t - self._t_first < c.init_time_s
+        initialising = t - s.t_first < c.init_time_s
         f_sensor = np.asarray(f_sensor, float)
         lim = c.wrench_range_N  # NaN fails it too
         if not (abs(f_sensor[0]) <= lim and abs(f_sensor[1]) <= lim):
             # non-finite or beyond the sensor's range (a fault): never into the bias, the
             # filter or the integrators (one 1e308 N sample made theta_hat NaN for good)
-            f_sensor = self._f_last
-        self._f_last = f_sensor
+            f_sensor = s.f_last
+        s.f_last = f_sensor
         lam = self._normal_force(q, f_sensor)
-        if self._flt is not None and not initialising:
-            lam = float(self._flt(np.array([lam]), self._lam_buf)[0])
-        vision_age = t - self._t_vision
+        if s.flt is not None and not initialising:
+            lam = float(s.flt(np.array([lam]), s.lam_buf)[0])
+        vision_age = t - s.t_vision
         des = self._admit(t, q, des)
 
         # INIT: zero the JR3 under a high-gain PD hold (theta_hat = 0, section X)
-        if initialising or self._offset is None or des is None or not des.active:
+        if initialising or s.offset is None or des is None or not des.active:
             if initialising:
-                self._bias_sum += f_sensor
-                self._bias_n += 1
-                self._bias = self._bias_sum / self._bias_n
-            tau = np.asarray(c.hold_kp) * (self._q_hold - q) - np.asarray(c.hold_kd) * qd
+                s.bias_sum += f_sensor
+                s.bias_n += 1
+                s.bias = s.bias_sum / s.bias_n
+            tau = np.asarray(c.hold_kp) * (s.q_hold - q) - np.asarray(c.hold_kd) * qd
             return self._finish(
                 Output(tau=tau, phase=PHASE_INIT, lambda_meas=lam, vision_age_s=vision_age)
             )
@@ -591,14 +681,14 @@ class VisualForceController:
         # that pulls (lambda below -reverse_force_limit_N: the tip pressing on the far side,
         # or a sensor fault), for force_limit_samples steps
         over = lam > c.force_limit_N or lam < -c.reverse_force_limit_N or not math.isfinite(lam)
-        self._limit_count = self._limit_count + 1 if over else 0
-        if self._limit_count >= c.force_limit_samples and not self._stopped:
-            self._stopped = True
-            self.stop_reason = (
+        s.limit_count = s.limit_count + 1 if over else 0
+        if s.limit_count >= c.force_limit_samples and not s.stopped:
+            s.stopped = True
+            s.stop_reason = (
                 f"force: lambda = {lam:.1f} N for {c.force_limit_samples} steps, outside "
                 f"[-{c.reverse_force_limit_N}, {c.force_limit_N}] N; STOP until reset"
             )
-        if self._stopped:
+        if s.stopped:
             tau = -np.asarray(c.stop_damping) * qd
             return self._finish(
                 Output(
@@ -606,26 +696,26 @@ class VisualForceController:
                     phase=PHASE_STOP,
                     lambda_meas=lam,
                     vision_age_s=vision_age,
-                    hold_reason=self.stop_reason,
+                    hold_reason=s.stop_reason,
                 )
             )
 
         # contact detection with hysteresis
-        if self._contact:
-            self._off_count = self._off_count + 1 if lam < c.contact_off_N else 0
-            self._contact = self._off_count < c.contact_off_samples
+        if s.contact:
+            s.off_count = s.off_count + 1 if lam < c.contact_off_N else 0
+            s.contact = s.off_count < c.contact_off_samples
         else:
-            self._on_count = self._on_count + 1 if lam > c.contact_on_N else 0
-            self._contact = self._on_count >= c.contact_on_samples
-            if self._contact:
-                self._off_count = 0
+            s.on_count = s.on_count + 1 if lam > c.contact_on_N else 0
+            s.contact = s.on_count >= c.contact_on_samples
+            if s.contact:
+                s.off_count = 0
 
         # vision stale or lost: stop the trajectory, hold on the encoders
         holding = vision_age > c.vision_timeout_s
         if holding:
-            if self._hold is None:
-                base = self._last_desired or des
-                self._hold = Desired(
+            if s.hold is None:
+                base = s.last_desired or des
+                s.hold = Desired(
                     base.x_sd.copy(),
                     np.zeros(2),
                     np.zeros(2),
@@ -634,19 +724,17 @@ class VisualForceController:
                     base.constrained,
                     approach=base.approach,
                 )
-            des = self._hold
+            des = s.hold
         else:
-            self._hold = None
-            self._last_desired = des
+            s.hold = None
+            s.last_desired = des
 
-        out = self._law(t, q, qd, lam, des)
+        out = self._law_fast(t, q, qd, lam, des)
         out.phase = (
             PHASE_HOLD
             if holding
             else (
-                PHASE_CONSTRAINED
-                if self._constrained
-                else PHASE_CONTACT if self._contact else PHASE_FREE
+                PHASE_CONSTRAINED if s.constrained else PHASE_CONTACT if s.contact else PHASE_FREE
             )
         )
         out.vision_age_s = vision_age
@@ -657,16 +745,168 @@ class VisualForceController:
         l0, l1 = float(self._lim[0]), float(self._lim[1])
         out.saturated = np.array([abs(t0) > l0, abs(t1) > l1])
         out.tau = np.array([min(max(t0, -l0), l0), min(max(t1, -l1), l1)])
-        out.in_contact = self._contact
-        out.theta_hat = self.theta_hat
+        s = self._s
+        out.in_contact = s.contact
+        out.theta_hat = s.theta_hat
         if not out.hold_reason:
-            out.hold_reason = self.desired_reason
+            out.hold_reason = s.desired_reason
         return out
 
     def _law(self, t: float, q: np.ndarray, qd: np.ndarray, lam: float, des: Desired) -> Output:
-        # Scalar arithmetic on the 2x2 quantities: a numpy call costs ~1 us, and the law made
-        # about a hundred of them per step (controller_bench: 0.16-0.22 ms then, 31-49 us now).
-        c, m = self.cfg, self.model
+        """Eqs. (10)-(33) in matrices, as the paper writes them: the reference of
+        :meth:`_law_fast`. Encoder angles ``q``, filtered velocity ``qd``, normal force ``lam``,
+        the admitted desired sample ``des``; updates the manifolds' t0 and integrators and
+        theta_hat in ``self._s``; returns the step's signals (phase, saturation and the torque
+        limits are the step's)."""
+        c, m, s = self.cfg, self.model, self._s
+        dt, b, I2, norm = c.dt, c.beta, np.eye(2), np.linalg.norm
+        n = self._n  # the wall's normal, base frame
+        J = m.jacobian(q)  # J_hat (6)
+        J_dot = m.jacobian_dot(q, qd)
+        A = m.A  # alpha_h R(theta) (7)
+        x_sd, x_sd_dot, x_sd_ddot = des.x_sd, des.x_sd_dot, des.x_sd_ddot
+        x_s = m.image(q) + s.offset  # (7) with (5), plus the camera offset r
+        # seek: a constrained phase short of the wall moves the desired depth along the image
+        # direction i into the wall at seek_speed_px_s, at most SEEK_DEPTH_PX beyond
+        if c.seek_speed_px_s > 0.0 and des.constrained and not s.contact:
+            i = -A @ n / norm(A @ n)
+            z_sd = i @ x_sd
+            z_g = z_sd if s.z_seek is None else s.z_seek + c.seek_speed_px_s * dt
+            if z_g > z_sd:
+                v_z = c.seek_speed_px_s
+                if z_g >= z_sd + SEEK_DEPTH_PX:
+                    z_g, v_z = z_sd + SEEK_DEPTH_PX, 0.0
+                x_sd = x_sd + (z_g - z_sd) * i
+                x_sd_dot = x_sd_dot + (v_z - i @ x_sd_dot) * i
+                x_sd_ddot = x_sd_ddot - (i @ x_sd_ddot) * i
+            else:
+                z_g = z_sd
+            s.z_seek = float(z_g)
+        else:
+            s.z_seek = None
+        x_s_dot = A @ J @ qd  # (9)
+        if c.offset_rate_tau_s > 0.0:  # plus the camera's drift rate, capped
+            rate, cap = s.offset_rate, RATE_FRACTION * norm(x_s_dot)
+            x_s_dot = x_s_dot + (1.0 if norm(rate) <= cap else cap / norm(rate)) * rate
+
+        # visual manifold and reference, eqs. (13), (15), (23)
+        dx, dx_dot = x_s - x_sd, x_s_dot - x_sd_dot
+        S_s = dx_dot + c.alpha * dx  # (13)
+        if s.t_start is None:  # visual t0
+            s.t_start, s.S_s0 = t, tuple(S_s.tolist())
+        S_sd = np.array(s.S_s0) * math.exp(-c.kappa_s * (t - s.t_start))  # (13)
+        S_sd_dot = -c.kappa_s * S_sd
+        S_sdelta = S_s - S_sd  # (13)
+        int_S = np.array(s.I_s) + S_sdelta * dt  # int S_sdelta
+        int_sgn = np.array(s.I_sgn_s) + np.sign(S_sdelta) * dt  # int sgn(S_sdelta)
+        s.I_s, s.I_sgn_s = int_S.tolist(), int_sgn.tolist()
+        g1, g2 = c.gamma_s1, c.gamma_s2
+        x_r_dot = x_sd_dot - c.alpha * dx + S_sd - g1 * int_S - g2 * int_sgn  # (13)
+        S_vs = S_sdelta + g1 * int_S + g2 * int_sgn  # (15)
+        tanh_s = np.tanh(c.v_s * S_sdelta)  # (21): the continuous stand-in for sgn(S_sdelta)
+        x_r_ddot = x_sd_ddot - c.alpha * dx_dot + S_sd_dot - g1 * S_sdelta - g2 * tanh_s  # (23)
+
+        # uncalibrated inverse Jacobian and its derivative, eq. (10)
+        J_inv = _inv2(J, DET_MIN)  # |det J_hat| floored at DET_MIN (the elbow singularity)
+        J_Rinv = J_inv @ _inv2(A)  # (10): J_hat^-1 R^-1 alpha_h^-1
+        J_Rinv_dot = -J_inv @ J_dot @ J_Rinv
+
+        # constraint (section VI): the force terms act once contact is detected
+        constrained = s.contact and (des.constrained or (des.approach and c.force_from_approach))
+        if constrained and not s.constrained:  # t0 of the force manifold
+            s.t0_F, s.dF, s.I_F, s.I_sgn_F, s.S_F0 = t, 0.0, 0.0, 0.0, 0.0
+            s.engage_lam = lam
+        s.constrained = constrained
+        if constrained:
+            J_phi = n @ J  # n^T J_hat [m/rad]
+            J_phi_dot = n @ J_dot
+            J_phi_n = J_phi / norm(J_phi)  # normalised
+            J_phi_n_dot = (J_phi_dot - (J_phi_n @ J_phi_dot) * J_phi_n) / norm(J_phi)
+            Q = I2 - np.outer(J_phi_n, J_phi_n)  # Q J_phi^T = 0
+            Q_dot = -np.outer(J_phi_n_dot, J_phi_n) - np.outer(J_phi_n, J_phi_n_dot)
+            # force manifold and reference, eqs. (14), (15), (24); lambda_d floored
+            lam_d = max(
+                des.lambda_d,
+                c.min_contact_force_N + c.contact_force_per_px_s * math.hypot(*x_sd_dot),
+            )
+            if c.engage_tau_s > 0.0:  # bumpless engagement from lambda(t0)
+                w = math.exp(-(t - s.t0_F) / c.engage_tau_s)
+                lam_d = w * s.engage_lam + (1.0 - w) * lam_d
+            d_lam = lam - lam_d  # (14)
+            s.dF += d_lam * dt  # (14): Delta F = int Delta lambda
+            S_Fd = s.S_F0 * math.exp(-c.kappa_F * (t - s.t0_F))  # (14)
+            S_Fd_dot = -c.kappa_F * S_Fd
+            S_Fdelta = s.dF - S_Fd  # (14)
+            s.I_F += S_Fdelta * dt  # int S_Fdelta
+            s.I_sgn_F += float(np.sign(S_Fdelta)) * dt  # int sgn(S_Fdelta)
+            q_rf_dot = S_Fdelta + c.gamma_F1 * s.I_F + c.gamma_F2 * s.I_sgn_F  # (14)
+            S_vF = q_rf_dot  # (15)
+            q_rf_ddot = (
+                d_lam - S_Fd_dot + c.gamma_F1 * S_Fdelta + c.gamma_F2 * math.tanh(c.v_f * S_Fdelta)
+            )  # (24), with (21)
+        else:  # free motion: Q = I, J_phi = 0
+            J_phi = J_phi_n = J_phi_n_dot = np.zeros(2)
+            Q, Q_dot = I2, np.zeros((2, 2))
+            lam_d = d_lam = S_Fdelta = q_rf_dot = S_vF = q_rf_ddot = 0.0
+
+        # nominal reference, joint error surface and the continuous part of its derivative
+        q_dot_r = Q @ J_Rinv @ x_r_dot + b * J_phi_n * q_rf_dot  # (16)
+        S_q = qd - q_dot_r  # (17)
+        q_ddot_r = (
+            Q @ J_Rinv @ x_r_ddot
+            + Q_dot @ J_Rinv @ x_r_dot
+            + Q @ J_Rinv_dot @ x_r_dot
+            + b * (J_phi_n * q_rf_ddot + J_phi_n_dot * q_rf_dot)
+        )  # (22)
+
+        # regressor at the nominal references: y_r (25) | J^T B_t J q_dot (1) | sigma_12 and
+        # the LuGre Y_f (31), Theorem 2
+        v = J @ qd
+        Y_Bt = np.column_stack([J[0] * v[0], J[0] * v[1] + J[1] * v[0], J[1] * v[1]])
+        Y = [self.Y_dyn.y_r_reference(q, qd, q_dot_r, q_ddot_r)]  # (25)
+        Y += [Y_Bt if constrained else np.zeros((2, 3))]  # B_t: in contact only
+        if c.theorem == 2:
+            th = np.tanh(c.xi_f * S_q)
+            Y += [np.diag(q_dot_r), np.diag(np.abs(qd) * th), np.diag(th)]  # (31)
+        Y = np.hstack(Y)
+
+        # control law, eq. (27) (Theorem 2: (32)), and adaptation, eq. (28) (Theorem 2: (33))
+        tau_force = J_phi * (-lam_d + c.eta * s.dF) + b * J_phi_n * (
+            math.tanh(c.v_f * S_Fdelta) + c.eta * s.I_sgn_F
+        )  # J_phi+^T (-lambda_d + eta Delta F) + beta J_phi^T (tanh(v_f S_Fdelta) + eta int sgn)
+        tau = -self._Kd * S_q + Y @ s.theta_hat + tau_force  # (27) / (32)
+        theta_hat_dot = -self._Gamma @ Y.T @ S_q  # (28) / (33)
+        s.theta_hat = np.clip(s.theta_hat + dt * theta_hat_dot, -THETA_MAX, THETA_MAX)
+
+        return Output(
+            tau=tau,
+            x_s=x_s,
+            x_s_dot=x_s_dot,
+            delta_x_s=dx,
+            delta_x_s_dot=dx_dot,
+            s_s_delta=S_sdelta,
+            s_vs=S_vs,
+            lambda_meas=lam,
+            delta_lambda=d_lam,
+            delta_f=s.dF,
+            s_f_delta=S_Fdelta,
+            s_vf=S_vF,
+            s_q_hat=S_q,
+            q_dot_r=q_dot_r,
+            Q=tuple(map(tuple, Q.tolist())),
+            j_phi=tuple(J_phi_n.tolist()),
+            q_dot_r_force=tuple((b * J_phi_n * q_rf_dot).tolist()),
+            q_ddot_r=tuple(q_ddot_r.tolist()),
+            tau_force=tuple(tau_force.tolist()),
+        )
+
+    def _law_fast(
+        self, t: float, q: np.ndarray, qd: np.ndarray, lam: float, des: Desired
+    ) -> Output:
+        """:meth:`_law` on scalars: the one the 1 kHz step calls (same inputs, state changes
+        and Output). A numpy call costs ~1 us, and the matrix form makes about a hundred of
+        them per step (controller_bench: 0.16-0.22 ms with them, 31-49 us without)."""
+        c, m, s = self.cfg, self.model, self._s
         dt = c.dt
         n0, n1 = float(self._n[0]), float(self._n[1])
         q0, q1 = float(q[0]), float(q[1])
@@ -687,19 +927,19 @@ class VisualForceController:
         # fused image position and velocity (camera offset + encoder prediction), eqs. (7)-(9)
         fx, fy = l1 * c1 + l2 * c12, l1 * s1 + l2 * s12
         bs0, bs1 = float(m.beta_s[0]), float(m.beta_s[1])
-        off0, off1 = float(self._offset[0]), float(self._offset[1])
+        off0, off1 = float(s.offset[0]), float(s.offset[1])
         xs0 = a00 * fx + a01 * fy + bs0 + off0
         xs1 = a10 * fx + a11 * fy + bs1 + off1
         # seek: a constrained phase without contact (the tip stopped short of the wall) moves
         # the desired position's depth along the image direction into the wall at
         # seek_speed_px_s from where the designer has it, until contact (the touchdown force
         # grows with the speed at impact)
-        if c.seek_speed_px_s > 0.0 and des.constrained and not self._contact:
+        if c.seek_speed_px_s > 0.0 and des.constrained and not s.contact:
             i0, i1 = -(a00 * n0 + a01 * n1), -(a10 * n0 + a11 * n1)  # image dir. into the wall
             k = 1.0 / math.hypot(i0, i1)
             i0, i1 = i0 * k, i1 * k
             z_sd = i0 * xsd0 + i1 * xsd1
-            z_g = z_sd if self._z_seek is None else self._z_seek + c.seek_speed_px_s * dt
+            z_g = z_sd if s.z_seek is None else s.z_seek + c.seek_speed_px_s * dt
             if z_g > z_sd:  # the seek leads the designer
                 vz = c.seek_speed_px_s
                 if z_g >= z_sd + SEEK_DEPTH_PX:  # no wall where expected: stop there
@@ -712,15 +952,15 @@ class VisualForceController:
                 asd0, asd1 = asd0 + da * i0, asd1 + da * i1
             else:
                 z_g = z_sd
-            self._z_seek = z_g
+            s.z_seek = z_g
         else:
-            self._z_seek = None
+            s.z_seek = None
         aj00, aj01 = a00 * j00 + a01 * j10, a00 * j01 + a01 * j11
         aj10, aj11 = a10 * j00 + a11 * j10, a10 * j01 + a11 * j11
         vs0, vs1 = aj00 * w0 + aj01 * w1, aj10 * w0 + aj11 * w1
         if c.offset_rate_tau_s > 0.0:  # the camera's correction of the model velocity
             cap = RATE_FRACTION * math.hypot(vs0, vs1)
-            r0, r1 = float(self._offset_rate[0]), float(self._offset_rate[1])
+            r0, r1 = float(s.offset_rate[0]), float(s.offset_rate[1])
             norm = math.hypot(r0, r1)
             k = 1.0 if norm <= cap else cap / norm
             vs0, vs1 = vs0 + k * r0, vs1 + k * r1
@@ -728,12 +968,12 @@ class VisualForceController:
         dx0, dx1 = xs0 - xsd0, xs1 - xsd1
         dxd0, dxd1 = vs0 - vsd0, vs1 - vsd1
         Ss0, Ss1 = dxd0 + c.alpha * dx0, dxd1 + c.alpha * dx1
-        if self._t_start is None:  # visual t0: S_sd = S_s(t0) exp(-kappa_s (t - t0))
-            self._t_start, self._S_s0 = t, (Ss0, Ss1)
-        decay_s = math.exp(-c.kappa_s * (t - self._t_start))
-        Ssd0, Ssd1 = self._S_s0[0] * decay_s, self._S_s0[1] * decay_s
+        if s.t_start is None:  # visual t0: S_sd = S_s(t0) exp(-kappa_s (t - t0))
+            s.t_start, s.S_s0 = t, (Ss0, Ss1)
+        decay_s = math.exp(-c.kappa_s * (t - s.t_start))
+        Ssd0, Ssd1 = s.S_s0[0] * decay_s, s.S_s0[1] * decay_s
         Sdl0, Sdl1 = Ss0 - Ssd0, Ss1 - Ssd1  # S_s_delta
-        I_s, I_g = self._I_s, self._I_sgn_s
+        I_s, I_g = s.I_s, s.I_sgn_s
         I_s[0] += Sdl0 * dt
         I_s[1] += Sdl1 * dt
         I_g[0] += _sign(Sdl0) * dt
@@ -763,13 +1003,11 @@ class VisualForceController:
         # terms act only once contact is detected (hysteresis): before that a constrained
         # phase seeks the surface under the free-motion law (in free space the JR3 reads only
         # the probe's inertia, which a force loop must not feed back).
-        constrained = self._contact and (
-            des.constrained or (des.approach and c.force_from_approach)
-        )
-        if constrained and not self._constrained:  # t0 of the force manifold
-            self._t0_F, self._dF, self._I_F, self._I_sgn_F, self._S_F0 = t, 0.0, 0.0, 0.0, 0.0
-            self._engage_lam = lam  # the contact force the free law left
-        self._constrained = constrained
+        constrained = s.contact and (des.constrained or (des.approach and c.force_from_approach))
+        if constrained and not s.constrained:  # t0 of the force manifold
+            s.t0_F, s.dF, s.I_F, s.I_sgn_F, s.S_F0 = t, 0.0, 0.0, 0.0, 0.0
+            s.engage_lam = lam  # the contact force the free law left
+        s.constrained = constrained
         if constrained:
             p0, p1 = n0 * j00 + n1 * j10, n0 * j01 + n1 * j11  # J_phi = n^T J_hat [m/rad]
             pd0, pd1 = n0 * jd00 + n1 * jd10, n0 * jd01 + n1 * jd11
@@ -784,16 +1022,16 @@ class VisualForceController:
             floor = c.min_contact_force_N + c.contact_force_per_px_s * math.hypot(vsd0, vsd1)
             lam_d = max(des.lambda_d, floor)
             if c.engage_tau_s > 0.0:  # bumpless: blend from the force at t0 into lambda_d
-                w = math.exp(-(t - self._t0_F) / c.engage_tau_s)
-                lam_d = w * self._engage_lam + (1.0 - w) * lam_d
+                w = math.exp(-(t - s.t0_F) / c.engage_tau_s)
+                lam_d = w * s.engage_lam + (1.0 - w) * lam_d
             d_lam = lam - lam_d
-            self._dF += d_lam * dt
-            S_Fd = self._S_F0 * math.exp(-c.kappa_F * (t - self._t0_F))
+            s.dF += d_lam * dt
+            S_Fd = s.S_F0 * math.exp(-c.kappa_F * (t - s.t0_F))
             S_Fd_dot = -c.kappa_F * S_Fd
-            S_Fdelta = self._dF - S_Fd
-            self._I_F += S_Fdelta * dt
-            self._I_sgn_F += math.copysign(1.0, S_Fdelta) * dt if S_Fdelta else 0.0
-            q_rf_dot = self._dF - S_Fd + c.gamma_F1 * self._I_F + c.gamma_F2 * self._I_sgn_F
+            S_Fdelta = s.dF - S_Fd
+            s.I_F += S_Fdelta * dt
+            s.I_sgn_F += math.copysign(1.0, S_Fdelta) * dt if S_Fdelta else 0.0
+            q_rf_dot = s.dF - S_Fd + c.gamma_F1 * s.I_F + c.gamma_F2 * s.I_sgn_F
             S_vF = q_rf_dot  # (15): S_vF = S_Fdelta + gamma_F1 int + gamma_F2 int sgn
             q_rf_ddot = (
                 d_lam - S_Fd_dot + c.gamma_F1 * S_Fdelta + c.gamma_F2 * math.tanh(c.v_f * S_Fdelta)
@@ -823,21 +1061,21 @@ class VisualForceController:
         S_q = np.array([Sq0, Sq1])
         Y = self._regressor(q, (w0, w1), q_r_dot, np.array([qrr0, qrr1]), j00, j01, j10, j11,
                             Sq0, Sq1, constrained)  # fmt: skip
-        theta = self.theta_hat
+        theta = s.theta_hat
         tau = Y @ theta  # (27) / (32)
         tau[0] -= self._Kd[0] * Sq0
         tau[1] -= self._Kd[1] * Sq1
         tf0 = tf1 = 0.0
         if constrained:  # J_phi+^T (-lambda_d + eta dF) + beta J_phi (tanh + eta int sgn)
-            kf = -lam_d + c.eta * self._dF
-            kb = b * (math.tanh(c.v_f * S_Fdelta) + c.eta * self._I_sgn_F)
+            kf = -lam_d + c.eta * s.dF
+            kb = b * (math.tanh(c.v_f * S_Fdelta) + c.eta * s.I_sgn_F)
             tf0, tf1 = p0 * kf + e0 * kb, p1 * kf + e1 * kb
             tau[0] += tf0
             tau[1] += tf1
         theta = theta - self._Gamma_dt * (Y.T @ S_q)  # (28) / (33)
         np.minimum(theta, THETA_MAX, out=theta)  # finite whatever the inputs did (np.clip
         np.maximum(theta, -THETA_MAX, out=theta)  # costs 4 us here, these two 1 us)
-        self.theta_hat = theta
+        s.theta_hat = theta
 
         return Output(
             tau=tau,
@@ -849,7 +1087,7 @@ class VisualForceController:
             s_vs=np.array([Svs0, Svs1]),
             lambda_meas=lam,
             delta_lambda=d_lam,
-            delta_f=self._dF,
+            delta_f=s.dF,
             s_f_delta=S_Fdelta,
             s_vf=S_vF,
             s_q_hat=S_q,

@@ -19,6 +19,7 @@ Clocks (``clock_mode``):
             ``vision_delay_s`` has its features: a frame is used exactly ``vision_delay_s``
             after capture, so runs are deterministic. A missing input is waited for at most
             ``sync_timeout_s`` of wall time, then the step goes ahead without it (logged).
+            The rules: :class:`visforce_control.lockstep_sync.StepSynchroniser`.
   realtime  answers every state as it arrives, with the latest wrench, the latest trajectory
             sample carried to the state's time by a second-order hold (so the designer may
             publish slower than 1 kHz), and the latest features (a frame is fused at its
@@ -30,7 +31,6 @@ All gains are parameters with ranges, live-tunable (``visforce param set /contro
 
 from __future__ import annotations
 
-import bisect
 import math
 import time
 from typing import Any
@@ -48,6 +48,7 @@ from visforce_control.constrained_control import (
     Desired,
     VisualForceController,
 )
+from visforce_control.lockstep_sync import BACK, IGNORED, OK, StepSynchroniser
 from visforce_control.trajectory import extrapolate, sample_of
 from visforce_msgs.msg import (
     ImageFeatures,
@@ -65,44 +66,37 @@ _header = builder(Header)
 _command, _state = builder(JointEffortCommand), builder(VisualForceControllerState)
 
 NS = 1_000_000_000
+WRENCH, DESIRED, FEATURES = "/jr3/wrench", "/trajectory/desired", "/tracker/features"
 STRUCTURAL = {"theorem", "estimate_error", "estimate_signs", "dt", "velocity_cutoff_hz"}
 
 
-def _gain_params() -> list[P]:
-    cfg = ControllerConfig()
-    out = []
-    for name, (lo, hi) in ControllerConfig.RANGES.items():
-        default = getattr(cfg, name)
-        if isinstance(default, tuple):
-            default = [float(x) for x in default]
-            out.append(
-                P(
-                    name,
-                    default,
-                    f"{name} (see constrained_control.ControllerConfig)",
-                    lo,
-                    hi,
-                    length=len(default),
-                )
-            )
-        else:
-            out.append(
-                P(name, default, f"{name} (see constrained_control.ControllerConfig)", lo, hi)
-            )
-    return out
-
-
+#: the node's own parameters, then every field of the core's config, one table
+#: (:data:`visforce_control.constrained_control.CONTROLLER_SPEC`)
 PARAMS = [
-    P("clock_mode", "lockstep", "lockstep or realtime", choices=("lockstep", "realtime")),
-    P("vision_delay_s", 0.030, "lockstep: a frame is used this long after capture [s]", 0.0, 1.0),
-    P("sync_timeout_s", 2.0, "lockstep: wall wait for a missing input [s]", 0.01, 60.0),
+    P(
+        "clock_mode",
+        "lockstep",
+        "lockstep: answer state k once all its inputs are in (deterministic); realtime: "
+        "answer every state as it arrives, with the latest inputs",
+        choices=("lockstep", "realtime"),
+    ),
+    P(
+        "vision_delay_s",
+        0.030,
+        "lockstep: a frame is used this long after capture",
+        0.0,
+        1.0,
+        unit="s",
+    ),
+    P("sync_timeout_s", 2.0, "lockstep: wall wait for a missing input", 0.01, 60.0, unit="s"),
     P(
         "first_sample_timeout_s",
         0.2,
         "lockstep: wall wait for an input not received yet since start, restart or reset "
-        "(its first sample may have gone out before the subscription matched) [s]",
+        "(its first sample may have gone out before the subscription matched)",
         0.0,
         60.0,
+        unit="s",
     ),
     P(
         "sched_priority",
@@ -113,8 +107,9 @@ PARAMS = [
         read_only=True,
     ),
     P("joint_names", ["joint1", "joint2"], "joint names, in command order", length=2),
-    *_gain_params(),
+    *ControllerConfig.params(),
 ]
+CONFIG_KEYS = frozenset(p.name for p in ControllerConfig.SPEC)  # the core's, live-tunable
 
 
 def _ns(stamp: Any) -> int:
@@ -174,6 +169,11 @@ class ControllerNode(Node):
         self.pub_hold.publish(Bool(data=False))
         self.create_service(Trigger, "controller/reset", self._on_reset)
         self._joint_names = list(self.p["joint_names"])
+        self.sync = StepSynchroniser(  # lockstep: when a state is answered
+            (WRENCH, DESIRED),
+            FEATURES,
+            has_publisher=lambda topic: self._subs[topic].get_publisher_count() > 0,
+        )
         self._reset_buffers()
         self.lateness: list[float] = []
         if self.lockstep:
@@ -190,22 +190,19 @@ class ControllerNode(Node):
 
     # ---- configuration ---------------------------------------------------------------
     def _config(self, values: dict | None = None) -> ControllerConfig:
-        v = {**self.p, **(values or {})}
-        kw = {}
-        for name in ControllerConfig.RANGES:
-            x = v[name]
-            kw[name] = tuple(float(e) for e in x) if isinstance(x, list) else x
-        return ControllerConfig(**kw)
+        """The core's config from the declared values (``values`` over them), validated: the
+        one conversion of parameter values into a config (``make compare`` reads
+        config/controller.yaml through it too)."""
+        return ControllerConfig.from_params({**self.p, **(values or {})}, strict=False)
 
     def _on_change(self, changed: dict[str, Any]) -> str | None:
         if {"clock_mode", "joint_names"} & changed.keys():
             return "clock_mode and joint_names take effect only at start"
-        gains = {k: v for k, v in changed.items() if k in ControllerConfig.RANGES}
+        gains = {k: v for k, v in changed.items() if k in CONFIG_KEYS}
         if not gains:
             return None
         try:
             cfg = self._config(gains)
-            cfg.validate()
         except (ValueError, TypeError) as exc:
             return str(exc)
         if STRUCTURAL & gains.keys():
@@ -216,22 +213,32 @@ class ControllerNode(Node):
         return None
 
     def _reset_buffers(self) -> None:
-        self._states: dict[int, JointState] = {}
-        self._wrench: dict[int, np.ndarray] = {}
-        self._traj: dict[int, VisualForceTrajectory] = {}
+        self.sync.reset()
+        self._reset_latest()
+
+    def _reset_latest(self) -> None:
+        """The latest inputs (a restart of the lockstep run forgets them too)."""
         self._last_wrench = np.zeros(3)
-        self._last_traj: VisualForceTrajectory | None = None
-        self._expected: list[int] = []  # capture stamps announced by camera_info
-        self._features: dict[int, ImageFeatures] = {}
-        self._waiting_since: float | None = None
-        self._next_k: int | None = None
-        self._seen: set[str] = set()  # inputs received since start, restart or reset
-        self._absent: set[str] = set()  # inputs that timed out and sent nothing since
-        self.skipped_states = 0  # lockstep: states the sim stepped past without us
-        self._first_state_wall: float | None = None  # first state since (re)start: wall time
-        self._last_state_ns: int | None = None
-        self._jump_to: int | None = None  # a state more than a second ahead, held in doubt
+        self._last_traj: VisualForceTrajectory | _Refused | None = None
         self._last_reason = ""
+
+    # the synchroniser's bookkeeping, under the names the fault tests read
+    @property
+    def skipped_states(self) -> int:
+        """Lockstep: states the sim stepped past without us (since start, restart or reset)."""
+        return self.sync.skipped
+
+    @property
+    def _expected(self) -> list[int]:
+        return self.sync.announced
+
+    @property
+    def _features(self) -> dict[int, ImageFeatures]:
+        return self.sync.results
+
+    @property
+    def _last_state_ns(self) -> int | None:
+        return self.sync.last_state_ns
 
     # ---- inputs ------------------------------------------------------------------------
     def _on_wrench(self, w: WrenchStamped) -> None:
@@ -244,10 +251,8 @@ class ControllerNode(Node):
             )
             return
         self._last_wrench = value = np.array([f.x, f.y, f.z])
-        self._seen.add("/jr3/wrench")
-        self._absent.discard("/jr3/wrench")
         if self.lockstep:
-            self._wrench[_ns(w.header.stamp)] = value
+            self.sync.sample(WRENCH, _ns(w.header.stamp), value)
             self._try_step()
 
     def _reject(self, field: str, what: str) -> None:
@@ -270,28 +275,19 @@ class ControllerNode(Node):
             self._reject(f"trajectory/desired.{bad}", "malformed sample: the controller holds")
             msg = _Refused(msg.header, f"trajectory/desired.{bad}: malformed")
         self._last_traj = msg
-        self._seen.add("/trajectory/desired")
-        self._absent.discard("/trajectory/desired")
         if self.lockstep:
-            self._traj[_ns(msg.header.stamp)] = msg
+            self.sync.sample(DESIRED, _ns(msg.header.stamp), msg)
             self._try_step()
 
     def _on_info(self, msg: CameraInfo) -> None:
         if self.lockstep:
             k = _ns(msg.header.stamp)
-            last = self._last_state_ns
-            if last is not None and not last - NS < k <= last + NS:
-                # a frame from the past would be waited for forever; one from the far future
-                # would never be due: neither is a frame of this run
+            if not self.sync.announce(k):  # a second or more from the run: not of this run
                 self._reject("camera/camera_info.header.stamp", f"frame t={k / NS:.3f} s ignored")
-                return
-            bisect.insort(self._expected, k)
 
     def _on_features(self, msg: ImageFeatures) -> None:
-        self._seen.add("/tracker/features")
-        self._absent.discard("/tracker/features")
         if self.lockstep:
-            self._features[_ns(msg.header.stamp)] = msg
+            self.sync.result(_ns(msg.header.stamp), msg)
             self._try_step()
         else:
             self._apply_features(msg)
@@ -329,40 +325,20 @@ class ControllerNode(Node):
             return
         if self.lockstep:
             k = _ns(js.header.stamp)
-            last = self._last_state_ns
-            if last is not None and k + NS <= last:
-                # time went back a second or more: the sim restarted; so does the controller
-                self.get_logger().info(
-                    f"/joint_states: time went back to {k / NS:.3f} s; the controller restarts"
-                )
-                self.ctrl.reset()
-                self._reset_buffers()
-            elif (
-                last is not None
-                and k > last + NS
-                and self._jump_to is not None
-                and 0 < k - self._jump_to <= NS
-            ):
-                # a second state after a jump of more than a second: the clock did jump (or
-                # one stray old stamp restarted us and the run goes on): restart from here
-                self.get_logger().info(
-                    f"/joint_states: time jumped to {k / NS:.3f} s; the controller restarts"
-                )
-                self.ctrl.reset()
-                self._reset_buffers()
-            elif last is not None and not last < k <= last + NS:
-                # stale, repeated, or a jump of more than a second ahead: not this run's next
-                self._jump_to = k if k > last else None
+            verdict = self.sync.state(k, js, time.monotonic())
+            if verdict == IGNORED:  # stale, repeated, or a jump of more than a second ahead
                 self._reject(
                     "joint_states.header.stamp",
-                    f"stamp {k / NS:.3f} s after {last / NS:.3f} s ignored",
+                    f"stamp {k / NS:.3f} s after {self.sync.last_state_ns / NS:.3f} s ignored",
                 )
                 return
-            self._jump_to = None
-            self._last_state_ns = k
-            self._states[k] = js
-            if self._first_state_wall is None:
-                self._first_state_wall = time.monotonic()
+            if verdict != OK:  # the sim restarted (or the clock jumped); so does the controller
+                what = "went back" if verdict == BACK else "jumped"
+                self.get_logger().info(
+                    f"/joint_states: time {what} to {k / NS:.3f} s; the controller restarts"
+                )
+                self.ctrl.reset()
+                self._reset_latest()
             self._try_step()
         else:
             self._compute(js, self._last_wrench, self._last_traj)
@@ -371,92 +347,47 @@ class ControllerNode(Node):
 
     # ---- lockstep synchronisation ----------------------------------------------------
     def _try_step(self) -> None:
-        if len(self._states) > 1:
-            # the sim publishes state k + 1 only after the command for k, so more than one
-            # state waiting means it stepped on without us (its watchdog timed out): only the
-            # newest can still be answered
-            newest = max(self._states)
-            stale = [k for k in self._states if k < newest]
-            for k in stale:
-                del self._states[k]
-            self.skipped_states += len(stale)
-            self._waiting_since = None
+        p, sync = self.p, self.sync
+        sync.configure(
+            int(p["vision_delay_s"] * NS),
+            float(p["sync_timeout_s"]),
+            float(p["first_sample_timeout_s"]),
+        )
+        skipped = sync.skip_stale()
+        if skipped:
             self.get_logger().warn(
-                f"{len(stale)} state(s) before t={newest / NS:.3f} s skipped: the sim stepped "
-                f"without the controller ({self.skipped_states} so far)",
+                f"{skipped} state(s) before t={sync.last_state_ns / NS:.3f} s skipped: the sim "
+                f"stepped without the controller ({sync.skipped} so far)",
                 throttle_duration_sec=1.0,
             )
-        while self._states:
-            k = min(self._states)
-            js = self._states[k]
-            missing = []
-            if k not in self._wrench:
-                missing.append("/jr3/wrench")
-            if k not in self._traj:
-                missing.append("/trajectory/desired")
-            horizon = k - int(self.p["vision_delay_s"] * NS)
-            due = [s for s in self._expected if s <= horizon]
-            if any(s not in self._features for s in due):
-                missing.append("/tracker/features")
-            if missing:
-                now = time.monotonic()
-                if self._waiting_since is None:
-                    self._waiting_since = now
-                patience = self._patience(missing)
-                if now - self._waiting_since < patience:
-                    return
-                if patience > 0.0:
-                    self.get_logger().warn(
-                        f"step t={k / NS:.3f} s: no {', '.join(missing)} within "
-                        f"{patience} s; going ahead without (not waited for again until it "
-                        "sends)",
-                        throttle_duration_sec=1.0,
-                    )
-                self._absent.update(missing)
-            self._waiting_since = None
-            wrench = self._wrench.pop(k, self._last_wrench)
-            traj = self._traj.pop(k, self._last_traj)
-            del self._states[k]
-            for buf in (self._wrench, self._traj):  # drop anything older than this step
-                for old in [s for s in buf if s < k]:
-                    del buf[old]
-            self._compute(js, wrench, traj)
-            if self._first_state_wall is not None and self._first_state_wall > 0.0:
+        while (step := sync.next_step(time.monotonic())) is not None:
+            k = step.stamp_ns
+            if step.waited_s > 0.0:
+                self.get_logger().warn(
+                    f"step t={k / NS:.3f} s: no {', '.join(step.missing)} within "
+                    f"{step.waited_s} s; going ahead without (not waited for again until it "
+                    "sends)",
+                    throttle_duration_sec=1.0,
+                )
+            wrench, traj = step.inputs[WRENCH], step.inputs[DESIRED]
+            self._compute(
+                step.state,
+                self._last_wrench if wrench is None else wrench,
+                self._last_traj if traj is None else traj,
+            )
+            if step.first_state_wall is not None:
                 self.get_logger().info(
                     f"first answer (t={k / NS:.3f} s) "
-                    f"{1e3 * (time.monotonic() - self._first_state_wall):.1f} ms after the first "
+                    f"{1e3 * (time.monotonic() - step.first_state_wall):.1f} ms after the first "
                     "state since start, restart or reset"
                 )
-                self._first_state_wall = 0.0  # said once
             # frames due now are fused after this step (the encoder history then holds their
             # capture time) and act from the next step on, in capture order
-            for s in due:
-                msg = self._features.pop(s, None)
+            for _, msg in step.frames:
                 if msg is not None:
                     self._apply_features(msg)
                 else:
                     self.ctrl.lose_vision()
-            self._expected = [s for s in self._expected if s > horizon]
-
-    def _patience(self, missing: list[str]) -> float:
-        """How long to wait for the missing inputs:
-
-        * ``sync_timeout_s`` for an input that has been sending;
-        * not at all for one that timed out and has sent nothing since (its node is gone or
-          restarting: its next sample is taken as soon as it arrives), or that has no
-          publisher;
-        * ``first_sample_timeout_s`` for one not received yet since start, restart or reset
-          (its sample of this step may have gone out before the subscription matched).
-        """
-        wait = 0.0
-        for topic in missing:
-            if topic in self._absent:
-                continue
-            if topic in self._seen:
-                return float(self.p["sync_timeout_s"])
-            if self._subs[topic].get_publisher_count() > 0:
-                wait = float(self.p["first_sample_timeout_s"])
-        return wait
 
     # ---- the control step ------------------------------------------------------------
     def _compute(self, js: JointState, force: np.ndarray, traj: VisualForceTrajectory | None):

@@ -42,8 +42,9 @@ pending task, the running one carries on. ``yaml=""`` with ``start=true`` starts
 task (e.g. the task file with ``autostart: false``).
 
 Parameters (config/designer.yaml): ``task_file``, ``autostart`` and ``rate_hz`` are read at
-start; ``frame_id`` applies live to the next sample; ``limits.*`` (l1, l2, reach margin,
-minimum |sin q2|, force_max_N) apply live to the next task loaded.
+start; ``frame_id`` applies live to the next sample; ``limits.*`` (the fields of
+:class:`visforce_control.trajectory.Limits`: l1, l2, reach margin, minimum |sin q2|,
+force_max_N, longest segment, path check step) apply live to the next task loaded.
 
 At start the node loads ``task_file`` (empty = the installed
 share/visforce_bringup/config/tasks/paper_constrained.yaml) and, with ``autostart``, starts it.
@@ -86,6 +87,8 @@ def default_task_file() -> str:
     return os.path.join(share, "config", "tasks", "paper_constrained.yaml")
 
 
+LIMITS = "limits."  # prefix of the parameters of visforce_control.trajectory.Limits
+
 PARAMS = [
     P("sim_clock", False, "tick on /clock messages even without use_sim_time (lockstep graphs)"),
     P(
@@ -103,25 +106,23 @@ PARAMS = [
     P(
         "rate_hz",
         1000.0,
-        "sample rate on the wall clock (without use_sim_time) [Hz]",
+        "sample rate on the wall clock (without use_sim_time)",
         1.0,
         10000.0,
         read_only=True,
+        unit="Hz",
     ),
     P("frame_id", "camera_optical", "header.frame_id of the samples (the image frame)"),
     P(
         "start_delay_s",
         0.031,
         "sim time: a task waiting for its first tracked position starts this long after that "
-        "frame's capture (the controller's vision_delay_s + one step) [s]",
+        "frame's capture (the controller's vision_delay_s + one step)",
         0.0,
         1.0,
+        unit="s",
     ),
-    P("limits.l1", 0.4, "nominal link 1 length for the reach check [m]", 0.01, 10.0),
-    P("limits.l2", 0.3, "nominal link 2 length for the reach check [m]", 0.01, 10.0),
-    P("limits.reach_margin_m", 0.005, "margin inside the reachable annulus [m]", 0.0, 1.0),
-    P("limits.min_abs_sin_q2", 0.05, "smallest |sin q2| allowed along a path", 0.0, 0.99),
-    P("limits.force_max_N", 15.0, "largest desired force a task may ask for [N]", 0.0, 1000.0),
+    *Limits.params(LIMITS),  # the core's table: visforce_control.trajectory.LIMITS_SPEC
 ]
 
 
@@ -186,21 +187,17 @@ class DesignerNode(Node):
     def _on_change(self, changed: dict[str, Any]) -> str | None:
         """Live sets: frame_id applies to the next sample, limits.* to the next load."""
         try:
-            self.limits({**self.p, **changed}).validate()
+            self.limits({**self.p, **changed})
         except ValueError as exc:
             return str(exc)
         return None
 
     def limits(self, p: dict[str, Any] | None = None) -> Limits:
-        """The validation limits from the ``limits.*`` parameters (read at each load)."""
+        """The validation limits from the ``limits.*`` parameters (read at each load),
+        validated (ValueError naming the limit)."""
         p = self.p if p is None else p
-        return Limits(
-            l1=float(p["limits.l1"]),
-            l2=float(p["limits.l2"]),
-            reach_margin_m=float(p["limits.reach_margin_m"]),
-            min_abs_sin_q2=float(p["limits.min_abs_sin_q2"]),
-            force_max_N=float(p["limits.force_max_N"]),
-        )
+        n = len(LIMITS)
+        return Limits.from_params({k[n:]: v for k, v in p.items() if k.startswith(LIMITS)})
 
     def _load_file(self, path: str) -> None:
         log = self.get_logger()
@@ -347,7 +344,7 @@ class DesignerNode(Node):
         if msg.status != ImageFeatures.TRACKING or len(msg.u) < 1 or len(msg.v) < 1:
             return
         u, v = float(msg.u[0]), float(msg.v[0])
-        cam = self.limits().camera  # a marker outside the image is no tracked position (its
+        cam = Limits().camera  # a marker outside the image is no tracked position (its
         # idle samples were published there, and a waiting task failed to start for good)
         if not (0.0 <= u <= cam.width - 1 and 0.0 <= v <= cam.height - 1):  # (NaN too)
             self._reject("tracker/features.u", f"marker ({u}, {v}) px ignored")

@@ -50,6 +50,7 @@ import numpy as np
 import yaml
 
 from visforce_models.camera import CameraParams, unproject
+from visforce_runtime.spec import P, specified
 
 # Phases, identical to visforce_msgs/VisualForceTrajectory's PHASE_* constants.
 PHASE_IDLE = 0
@@ -80,32 +81,38 @@ class TaskError(ValueError):
         super().__init__(f"{field}: {message}")
 
 
-@dataclass(frozen=True)
+#: One row per limit of :class:`Limits`; the designer node declares them as ``limits.<name>``
+#: (``Limits.params("limits.")``).
+# fmt: off
+LIMITS_SPEC = (
+    P("l1", 0.4, "nominal link 1 length of the 2R arm, for the reach check", 0.01, 10.0,
+      unit="m"),
+    P("l2", 0.3, "nominal link 2 length of the 2R arm, for the reach check", 0.01, 10.0,
+      unit="m"),
+    P("reach_margin_m", 0.005, "margin inside the reachable annulus: every point's base-frame "
+      "radius must lie in [|l1 - l2| + margin, l1 + l2 - margin]", 0.0, 1.0, unit="m"),
+    P("min_abs_sin_q2", 0.05, "smallest |sin q2| of the elbow allowed along a path (the "
+      "elbow singularity)", 0.0, 0.99),
+    P("force_max_N", 15.0, "largest desired force a task may ask for (> 0)", 0.0, 1000.0,
+      unit="N"),
+    P("max_duration_s", 3600.0, "longest segment a task may have (> 0)", 0.0, 1e6, unit="s"),
+    P("path_step_px", 0.5, "spacing of the points at which each path is checked for reach and "
+      "singularity (> 0)", 0.0, 100.0, unit="px"),
+)
+# fmt: on
+
+
+@specified(LIMITS_SPEC)
 class Limits:
-    """What a task is checked against: robot, camera and force limits (nominal values).
+    """What a task is checked against: robot, camera and force limits (nominal values), one
+    field per row of :data:`LIMITS_SPEC`, and ``camera``: the eq. (7) parameters and image size
+    (nominal, section X; not a parameter)."""
 
-    Attributes:
-        l1, l2: [m] link lengths of the 2R arm (0.4, 0.3).
-        reach_margin_m: [m] every point's base-frame radius must lie in
-            [|l1 - l2| + margin, l1 + l2 - margin].
-        min_abs_sin_q2: every point must have |sin q2| above this (elbow singularity, 0.05).
-        force_max_N: [N] largest desired force a task may ask for.
-        max_duration_s: [s] longest segment.
-        path_step_px: [px] spacing of the points at which each path is checked.
-        camera: eq. (7) parameters and image size (nominal, section X).
-    """
-
-    l1: float = 0.4
-    l2: float = 0.3
-    reach_margin_m: float = 0.005
-    min_abs_sin_q2: float = 0.05
-    force_max_N: float = 15.0
-    max_duration_s: float = 3600.0
-    path_step_px: float = 0.5
     camera: CameraParams = field(default_factory=CameraParams)
 
     def validate(self) -> None:
-        """Raise ValueError naming the first bad limit."""
+        """Raise ValueError naming the first bad limit (as ``limits.<name>``)."""
+        self.check_ranges("limits.")
         for key in ("l1", "l2", "force_max_N", "max_duration_s", "path_step_px"):
             v = getattr(self, key)
             if not (isinstance(v, int | float) and math.isfinite(v) and v > 0):
