@@ -34,7 +34,7 @@ SRC_PATH := $(subst $(eval) ,:,$(abspath $(filter-out src/visforce_msgs/,$(wildc
 lint: bootstrap
 	@$(ENV) ruff check src test scripts && black --check -q src test scripts \
 	  && PYTHONPATH="$(SRC_PATH):$$PYTHONPATH" lint-imports --no-cache \
-	  && python scripts/check_package_deps.py
+	  && python scripts/check_package_deps.py && python scripts/gen_param_docs.py --check
 
 format: bootstrap
 	@$(ENV) black -q src test scripts && ruff check --fix -q src test scripts

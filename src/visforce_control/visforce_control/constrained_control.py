@@ -425,8 +425,8 @@ class VisualForceController:
 
     The law of eqs. (10)-(33) is written twice: :meth:`_law` in numpy matrices as the paper
     writes it (the reference), and :meth:`_law_fast`, the same arithmetic on scalars, which
-    the step calls (a numpy call costs about 1 us at this size). Both take the same inputs,
-    make the same changes to the state and return the same :class:`Output`;
+    the step calls (a numpy call on a 2-vector costs more than the arithmetic it does). Both
+    take the same inputs, make the same changes to the state and return the same :class:`Output`;
     ``test/visforce_control/test_controller_law_forms.py`` holds them to 1e-12 in every phase.
     The run's state is one :class:`ControllerState`, ``self._s``; the constants the law reads
     from the configuration and the model are cached on the controller (:meth:`_cache_model`).
@@ -741,7 +741,7 @@ class VisualForceController:
         return self._finish(out)
 
     def _finish(self, out: Output) -> Output:
-        t0, t1 = float(out.tau[0]), float(out.tau[1])  # scalar: np.clip costs ~5 us here
+        t0, t1 = float(out.tau[0]), float(out.tau[1])  # scalar: cheaper than np.clip here
         l0, l1 = float(self._lim[0]), float(self._lim[1])
         out.saturated = np.array([abs(t0) > l0, abs(t1) > l1])
         out.tau = np.array([min(max(t0, -l0), l0), min(max(t1, -l1), l1)])
@@ -904,8 +904,8 @@ class VisualForceController:
         self, t: float, q: np.ndarray, qd: np.ndarray, lam: float, des: Desired
     ) -> Output:
         """:meth:`_law` on scalars: the one the 1 kHz step calls (same inputs, state changes
-        and Output). A numpy call costs ~1 us, and the matrix form makes about a hundred of
-        them per step (controller_bench: 0.16-0.22 ms with them, 31-49 us without)."""
+        and Output). The matrix form makes about a hundred numpy calls per step, which made
+        the step several times slower (``controller_bench``; docs/PERFORMANCE.md)."""
         c, m, s = self.cfg, self.model, self._s
         dt = c.dt
         n0, n1 = float(self._n[0]), float(self._n[1])
@@ -1073,8 +1073,8 @@ class VisualForceController:
             tau[0] += tf0
             tau[1] += tf1
         theta = theta - self._Gamma_dt * (Y.T @ S_q)  # (28) / (33)
-        np.minimum(theta, THETA_MAX, out=theta)  # finite whatever the inputs did (np.clip
-        np.maximum(theta, -THETA_MAX, out=theta)  # costs 4 us here, these two 1 us)
+        np.minimum(theta, THETA_MAX, out=theta)  # finite whatever the inputs did (cheaper
+        np.maximum(theta, -THETA_MAX, out=theta)  # than np.clip)
         s.theta_hat = theta
 
         return Output(

@@ -408,8 +408,8 @@ class ControllerNode(Node):
             if out.hold_reason:
                 self.get_logger().warn(f"holding: {out.hold_reason}", throttle_duration_sec=1.0)
         # new messages per publish (in a container with intra-process delivery the subscribers
-        # get the very objects), built by visforce_runtime.fastmsg: the state message took
-        # ~15 us through its constructor and setters; the core's arrays are new every step
+        # get the very objects), built by visforce_runtime.fastmsg, far cheaper than the
+        # message's constructor and setters; the core's arrays are new every step
         self.pub_cmd.publish(
             _command(header=_header(stamp=js.header.stamp), name=self._joint_names,
                      effort=out.tau.tolist())
