@@ -37,19 +37,20 @@ MATCH_SETTLE_S = 0.5  # after every topic has a subscriber, before the first mes
 PARAMS = [
     P("bag", "", "bag directory (or .mcap file) to play"),
     P("rate", 1.0, "playback speed factor (2.0 = twice as fast)", 1e-3, 1e3),
-    P("start_offset_s", 0.0, "skip this many seconds from the start of the bag", 0.0, 1e9),
+    P("start_offset_s", 0.0, "skip this much from the start of the bag", 0.0, 1e9, unit="s"),
     P("topics", Parameter.Type.STRING_ARRAY, "play only these topics (default: all)"),
     P("regex", "", "play only topics matching this regex (re.search)"),
     P("remap", Parameter.Type.STRING_ARRAY, "topic remappings 'from:=to'"),
     P("loop", False, "play the bag again and again"),
     P("clock_hz", 0.0, "publish /clock from the bag time at this rate (0: off)", 0.0, 1e4),
-    P("delay_s", 0.0, "sleep this long before playing [s]", 0.0, 3600.0),
+    P("delay_s", 0.0, "sleep this long before playing", 0.0, 3600.0, unit="s"),
     P(
         "wait_for_subscribers_s",
         0.0,
-        "wait up to this long for every topic to have a subscriber before playing [s]",
+        "wait up to this long for every topic to have a subscriber before playing",
         0.0,
         3600.0,
+        unit="s",
     ),
 ]
 

@@ -53,7 +53,14 @@ PARAMS = [
     P("compression", "none", "MCAP chunk compression", choices=("none", "lz4", "zstd")),
     P("max_duration_s", 0.0, "stop recording after this many seconds (0: never)", 0.0, 1e9),
     P("max_bag_size", 0, "start a new .mcap file at this size [bytes] (0: never)", 0, 2**62),
-    P("flush_interval_s", 0.25, "close the chunk and flush the file this often [s]", 0.01, 0.5),
+    P(
+        "flush_interval_s",
+        0.25,
+        "close the chunk and flush the file this often",
+        0.01,
+        0.5,
+        unit="s",
+    ),
 ]
 
 

@@ -18,9 +18,13 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-# Paper values (section X); the camera's beta_s follows from O_si and O_vb.
-ALPHA_S, H, THETA = 79729.0, -0.006, math.pi / 2
-O_VB, O_SI = (0.257, 0.017), (347.0, 266.0)
+from visforce_models.camera import CameraParams
+
+# Paper values (section X): the camera's from the eq. (7) model, its one home; beta_s
+# follows from O_si and O_vb. L1, L2 [m]: the links of the MJCF (Table I).
+_CAMERA = CameraParams()
+ALPHA_S, H, THETA = _CAMERA.alpha_s, _CAMERA.h, _CAMERA.theta
+O_VB, O_SI = _CAMERA.O_vb, _CAMERA.O_si
 L1, L2 = 0.4, 0.3
 
 
