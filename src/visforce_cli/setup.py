@@ -1,20 +1,6 @@
-import glob
-import os
-
 from setuptools import find_packages, setup
 
 package_name = "visforce_cli"
-
-
-def share(pattern: str) -> list[tuple[str, list[str]]]:
-    """Install files matching pattern under share/<pkg>/, keeping their sub-directories."""
-    out: dict[str, list[str]] = {}
-    for path in glob.glob(pattern, recursive=True):
-        if os.path.isfile(path):
-            out.setdefault(os.path.join("share", package_name, os.path.dirname(path)), []).append(
-                path
-            )
-    return sorted(out.items())
 
 
 setup(
@@ -24,8 +10,7 @@ setup(
     data_files=[
         ("share/ament_index/resource_index/packages", ["resource/" + package_name]),
         ("share/" + package_name, ["package.xml"]),
-    ]
-    + share("models/**/*"),
+    ],
     install_requires=["setuptools"],
     zip_safe=True,
     maintainer="visforce developers",

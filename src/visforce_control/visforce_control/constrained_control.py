@@ -225,23 +225,17 @@ CONTROLLER_SPEC = (
 )
 # fmt: on
 
-#: Named gain sets: overrides of :class:`ControllerConfig` fields (``ControllerConfig.preset``).
-#: ``table_i``: the gains of Table I of Dean-Leon et al. as printed (the defaults above).
+#: The gains of Table I of Dean-Leon et al. (Theorem 2's, as printed). Their values are stated
+#: once, as the defaults of :data:`CONTROLLER_SPEC`; the preset ``table_i`` names them.
+TABLE_I_GAINS = (
+    "K_d", "alpha", "beta", "eta", "gamma_s1", "gamma_s2", "gamma_F1", "gamma_F2", "Gamma",
+    "kappa_s", "kappa_F",
+)  # fmt: skip
 PRESETS: dict[str, dict[str, object]] = {
-    "table_i": {
-        "K_d": (20.0, 1.65),
-        "alpha": 5.0,
-        "beta": 0.1,
-        "eta": 0.3,
-        "gamma_s1": 0.1,
-        "gamma_s2": 0.1,
-        "gamma_F1": 0.01,
-        "gamma_F2": 0.01,
-        "Gamma": 0.01,
-        "kappa_s": 20.0,
-        "kappa_F": 20.0,
-    },
+    "table_i": {p.name: p.default for p in CONTROLLER_SPEC if p.name in TABLE_I_GAINS},
 }
+"""Named gain sets, overrides of :class:`ControllerConfig` fields (``ControllerConfig.preset``);
+``table_i``: the gains of Table I as printed (``test_param_spec`` pins them to the paper)."""
 
 
 @specified(CONTROLLER_SPEC)
