@@ -176,10 +176,9 @@ def joint_ranges(model_file: str | Path | None = None) -> dict[str, np.ndarray]:
     import xml.etree.ElementTree as ET
 
     if model_file is None:
-        from ament_index_python.packages import get_package_share_directory
+        from visforce_models.model import model_path
 
-        share = Path(get_package_share_directory("visforce_sim"))
-        model_file = share / "models/tx90_eyeinhand.xml"
+        model_file = model_path("tx90_eyeinhand.xml")
     joints = ET.parse(model_file).getroot().iter("joint")
     r = np.array([[float(x) for x in j.get("range").split()] for j in joints if j.get("range")])
     return {"q_min": r[:, 0], "q_max": r[:, 1]}

@@ -161,9 +161,10 @@ def _ns(stamp: Any) -> int:
 
 
 def default_description() -> str:
-    from ament_index_python.packages import get_package_share_directory
+    """The TX90's MJCF, installed with ``visforce_models`` (the file the eye-in-hand sim loads)."""
+    from visforce_models.model import model_path
 
-    return f"{get_package_share_directory('visforce_sim')}/models/tx90_eyeinhand.xml"
+    return str(model_path("tx90_eyeinhand.xml"))
 
 
 def load_model(path: str):
