@@ -362,3 +362,38 @@ def test_the_module_needs_no_ros() -> None:
     code = "import sys, visforce_control.lockstep_sync; print('rclpy' in sys.modules)"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "False"
+
+
+# ---- hostile stamps: the buffers stay bounded ----------------------------------------------
+def test_samples_and_results_a_second_or_more_from_the_run_are_not_kept() -> None:
+    sync = _sync()
+    assert _run(sync, 0) and _run(sync, 1)  # the run is at 1 ms
+    for far in (1 * MS + NS + 1, 1 * MS - NS, 10**18, -(10**15)):
+        assert not sync.sample(W, far, "x") and not sync.result(far, "x")
+    assert sync.sample(W, 2 * MS, "w2") and sync.result(1 * MS, "f1")
+    assert far not in sync.results and list(sync.results) == [1 * MS]
+    assert sync.sample(W, 1 * MS + NS, "edge")  # (last - 1 s, last + 1 s]: kept
+
+
+def test_results_of_frames_never_announced_are_dropped_a_second_on() -> None:
+    sync = _sync()
+    _run(sync, 0)
+    for ms in range(1, 50):  # features for frames no camera_info ever announced
+        assert sync.result(ms * MS + 7, f"f{ms}")
+        _run(sync, ms)
+    assert len(sync.results) == 49
+    for ms in range(50, 1003):
+        _run(sync, ms)  # the run moves on: at 1002 ms, the results of 2 ms and before go
+    assert sorted(sync.results) == [ms * MS + 7 for ms in range(2, 50)]
+
+
+def test_many_distinct_stamps_inside_the_window_are_capped() -> None:
+    from visforce_control.lockstep_sync import MAX_PENDING
+
+    sync = _sync()
+    _run(sync, 0)
+    for i in range(1, 5 * MAX_PENDING):
+        sync.result(i * 1000, i)  # within the second after the run's last state
+        sync.sample(D, NS - i, i)
+    assert len(sync.results) == MAX_PENDING and min(sync.results) == 4 * MAX_PENDING * 1000
+    assert len(sync._samples[D]) == MAX_PENDING  # (private: the buffer itself)

@@ -252,7 +252,9 @@ class ControllerNode(Node):
             return
         self._last_wrench = value = np.array([f.x, f.y, f.z])
         if self.lockstep:
-            self.sync.sample(WRENCH, _ns(w.header.stamp), value)
+            k = _ns(w.header.stamp)
+            if not self.sync.sample(WRENCH, k, value):
+                self._reject("jr3/wrench.header.stamp", f"t={k / NS:.3f} s is not of this run")
             self._try_step()
 
     def _reject(self, field: str, what: str) -> None:
@@ -276,7 +278,10 @@ class ControllerNode(Node):
             msg = _Refused(msg.header, f"trajectory/desired.{bad}: malformed")
         self._last_traj = msg
         if self.lockstep:
-            self.sync.sample(DESIRED, _ns(msg.header.stamp), msg)
+            k = _ns(msg.header.stamp)
+            if not self.sync.sample(DESIRED, k, msg):
+                field = "trajectory/desired.header.stamp"
+                self._reject(field, f"t={k / NS:.3f} s is not of this run")
             self._try_step()
 
     def _on_info(self, msg: CameraInfo) -> None:
@@ -287,7 +292,11 @@ class ControllerNode(Node):
 
     def _on_features(self, msg: ImageFeatures) -> None:
         if self.lockstep:
-            self.sync.result(_ns(msg.header.stamp), msg)
+            k = _ns(msg.header.stamp)
+            if not self.sync.result(k, msg):
+                self._reject(
+                    "tracker/features.header.stamp", f"t={k / NS:.3f} s is not of this run"
+                )
             self._try_step()
         else:
             self._apply_features(msg)

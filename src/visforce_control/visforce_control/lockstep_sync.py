@@ -44,6 +44,9 @@ from typing import Any
 NS = 1_000_000_000
 #: state verdicts (:meth:`StepSynchroniser.state`)
 OK, IGNORED, BACK, JUMP = "ok", "ignored", "back", "jump"
+#: At most this many samples per input and frame results waiting (a publisher of stamps that
+#: never become a step cannot grow them without bound: the oldest goes first).
+MAX_PENDING = 256
 
 
 @dataclass(frozen=True, slots=True)
@@ -165,10 +168,12 @@ class StepSynchroniser:
             self._first_wall = wall
         return verdict
 
-    def sample(self, name: str, stamp_ns: int, value: Any) -> None:
-        """Input ``name``'s sample of the step stamped ``stamp_ns`` (``value`` is not None)."""
+    def sample(self, name: str, stamp_ns: int, value: Any) -> bool:
+        """Input ``name``'s sample of the step stamped ``stamp_ns`` (``value`` is not None).
+        False: a second or more from the run's last state, so of no step of this run (a
+        restart forgets the buffers anyway); it is not kept."""
         self._heard(name)
-        self._samples[name][int(stamp_ns)] = value
+        return self._keep(self._samples[name], int(stamp_ns), value)
 
     def announce(self, capture_ns: int) -> bool:
         """A frame captured at ``capture_ns`` (its result will follow). False: it is a second
@@ -181,10 +186,21 @@ class StepSynchroniser:
         bisect.insort(self._announced, k)
         return True
 
-    def result(self, capture_ns: int, value: Any) -> None:
-        """The result of the frame captured at ``capture_ns`` (``value`` is not None)."""
+    def result(self, capture_ns: int, value: Any) -> bool:
+        """The result of the frame captured at ``capture_ns`` (``value`` is not None). False:
+        a second or more from the run's last state (its frame cannot be announced), not kept.
+        A result whose frame is never announced is dropped once it is a second old."""
         self._heard(self.frames)
-        self._results[int(capture_ns)] = value
+        return self._keep(self._results, int(capture_ns), value)
+
+    def _keep(self, buf: dict[int, Any], k: int, value: Any) -> bool:
+        last = self._last_state_ns
+        if last is not None and not last - NS < k <= last + NS:
+            return False
+        buf[k] = value
+        if len(buf) > MAX_PENDING:
+            del buf[min(buf)]
+        return True
 
     def _heard(self, name: str) -> None:
         self._seen.add(name)
@@ -233,6 +249,9 @@ class StepSynchroniser:
             for old in [s for s in buf if s < k]:  # drop anything older than this step
                 del buf[old]
         del self._announced[:n_due]
+        frames = [(s, results.pop(s, None)) for s in due]
+        for old in [s for s in results if s <= k - NS]:  # never announced: no longer can be
+            del results[old]
         first = None
         if not self._answered:
             first, self._answered = self._first_wall, True
@@ -240,7 +259,7 @@ class StepSynchroniser:
             stamp_ns=k,
             state=self._states.pop(k),
             inputs=inputs,
-            frames=[(s, results.pop(s, None)) for s in due],
+            frames=frames,
             missing=tuple(missing),
             waited_s=waited,
             first_state_wall=first,
