@@ -213,7 +213,7 @@ def normalize_type(type_name: str) -> str:
     return "/".join(parts)
 
 
-def interface_file(type_name: str, ext: str = "msg", env: Mapping[str, str] | None = None) -> Path:
+def interface_file(type_name: str, ext: str = "msg") -> Path:
     """``<prefix>/share/<pkg>/msg/<Name>.<ext>`` of an installed message, found through
     ``AMENT_PREFIX_PATH``. Raises :class:`BagError` naming the type and the path tried."""
     pkg, _, name = normalize_type(type_name).split("/")
@@ -248,7 +248,7 @@ def _dependencies(text: str, pkg: str) -> list[str]:
     return out
 
 
-def message_definition(type_name: str, env: Mapping[str, str] | None = None) -> str:
+def message_definition(type_name: str) -> str:
     """The ``ros2msg`` schema text of a type: its .msg text, then for each nested type
     (recursively, once each) a line of 80 ``=``, ``MSG: pkg/Name`` and its text."""
     root = normalize_type(type_name)
@@ -259,7 +259,7 @@ def message_definition(type_name: str, env: Mapping[str, str] | None = None) -> 
         current = pending.pop(0)
         if current in texts:
             continue
-        text = interface_file(current, "msg", env).read_text(encoding="utf-8")
+        text = interface_file(current, "msg").read_text(encoding="utf-8")
         texts[current] = text if text.endswith("\n") else text + "\n"
         order.append(current)
         pending.extend(d for d in _dependencies(text, current.split("/")[0]) if d not in texts)
@@ -270,11 +270,11 @@ def message_definition(type_name: str, env: Mapping[str, str] | None = None) -> 
     return out
 
 
-def type_description_hash(type_name: str, env: Mapping[str, str] | None = None) -> str:
+def type_description_hash(type_name: str) -> str:
     """The ``RIHS01_...`` type hash of an installed message (from its .json); "" if unknown."""
     full = normalize_type(type_name)
     try:
-        data = json.loads(interface_file(full, "json", env).read_text(encoding="utf-8"))
+        data = json.loads(interface_file(full, "json").read_text(encoding="utf-8"))
     except (BagError, OSError, ValueError):
         return ""
     for entry in data.get("type_hashes", []):
