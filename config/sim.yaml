@@ -21,6 +21,7 @@ sim:
                                   # (paper_demo.launch.yaml lists the recorder's topics)
     realtime:
       command_timeout_s: 0.005    # [s] no fresh command for this long -> safe torque (5 ms)
+      cpu: 1                      # the loop's and the executor's threads on CPU 1 only (-1: any)
 
     camera:
       enabled: true

@@ -370,3 +370,67 @@ def test_a_composed_realtime_station_stays_closed_loop_through_process_stalls(ro
     late = re.search(r"realtime step lateness over \d+ steps: .* max ([\d.]+) ms", out)
     assert late and float(late.group(1)) >= 30.0, out[-3000:]  # the stalls happened
     assert "timeout: no valid command" not in out, out[-3000:]
+
+
+@pytest.mark.node
+@pytest.mark.timeout(90)
+def test_a_composed_realtime_controller_answers_the_loop_directly_and_takes_requests(
+    ros, root
+) -> None:
+    """Controller and sim in one container on the wall clock: the sim's loop calls the
+    controller (``[sim] realtime:`` says ``direct_answer``), every state is answered and every
+    answer and state message still leaves the process (an echo outside sees them); a gain set
+    and ``controller/reset`` reach the core through the loop's mailbox while it runs, and the
+    service answers."""
+    from rcl_interfaces.msg import Parameter as ParamMsg
+    from rcl_interfaces.msg import ParameterType, ParameterValue
+    from rcl_interfaces.srv import SetParameters
+    from std_srvs.srv import Trigger
+
+    from visforce_msgs.msg import VisualForceControllerState
+
+    args = [str(root / CONTAINER), "--ros-args", "-r", "__node:=box"]
+    args += ["-p", "components:=['visforce_control::ControllerNode', 'visforce_sim::SimNode']"]
+    for p in ("sim.clock_mode:=realtime", "controller.clock_mode:=realtime",
+              "sim.camera.enabled:=false", "sim.max_duration_s:=4.0", "sim.sched_priority:=0",
+              "sim.lockstep.wait_for_subscribers:=2"):  # fmt: skip
+        args += ["-p", p]
+    node = ros.node("direct_probe")
+    states = Collector(node, VisualForceControllerState, "/controller/state", RELIABLE)
+    cmds = Collector(node, JointEffortCommand, "/joint_effort_cmd", RELIABLE)
+    js = Collector(node, JointState, "/joint_states", RELIABLE)
+    reset = node.create_client(Trigger, "/controller/reset")
+    setp = node.create_client(SetParameters, "/controller/set_parameters")
+    proc = ros.start(args)
+    lines: list[str] = []
+    reader = threading.Thread(target=lambda: lines.extend(proc.stdout), daemon=True)
+    reader.start()
+    assert wait_for(lambda: any("t = 1.000 s" in line for line in lines), 40), "".join(lines)
+    assert reset.wait_for_service(timeout_sec=10.0) and setp.wait_for_service(timeout_sec=10.0)
+    value = ParameterValue(
+        type=ParameterType.PARAMETER_DOUBLE_ARRAY, double_array_value=[4.0, 0.5]
+    )
+    fut = setp.call_async(SetParameters.Request(parameters=[ParamMsg(name="K_d", value=value)]))
+    assert wait_for(fut.done, 10.0) and fut.result().results[0].successful
+    fut = reset.call_async(Trigger.Request())
+    assert wait_for(fut.done, 10.0) and fut.result().success, fut.result()
+    assert wait_for(lambda: any("max_duration_s reached" in line for line in lines), 40)
+    ros.stop(proc, signal.SIGINT, timeout=10.0)
+    reader.join(timeout=5)
+    out = "".join(lines)
+    m = re.search(r"\[sim\] realtime: (\{.*\})", out)
+    assert m, out[-3000:]
+    import json
+
+    report = json.loads(m.group(1))
+    assert report["direct_answer"] is True, report
+    assert report["steps"] == 4001 and report["answers_due"] == 4000, report
+    assert report["published"]["/joint_effort_cmd"] == 4001, report  # every state answered
+    assert report["published"]["/controller/state"] == 4001, report
+    assert "realtime loop stopped" not in out and "request to the loop failed" not in out
+    assert "timeout: no valid command" not in out, out[-3000:]
+    # what left the process reached a subscriber outside it
+    assert wait_for(lambda: len(states) >= 3900 and len(cmds) >= 3900 and len(js) >= 3900, 10)
+    assert {c.header.stamp.sec * 10**9 + c.header.stamp.nanosec for c in cmds.messages} <= {
+        s.header.stamp.sec * 10**9 + s.header.stamp.nanosec for s in js.messages
+    }  # each command answers a published state

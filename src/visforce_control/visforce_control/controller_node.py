@@ -24,7 +24,13 @@ Clocks (``clock_mode``):
             sample carried to the state's time by a second-order hold (so the designer may
             publish slower than 1 kHz), and the latest features (a frame is fused at its
             capture time from the encoder history, so its latency is compensated); it reports
-            the lateness of each answer.
+            the lateness of each answer. In the sim's process (a container) the sim's loop
+            calls it directly instead (:meth:`ControllerNode.rt_answer`, registered with
+            :func:`visforce_runtime.rtloop.register_answerer`): the state and the wrench come
+            as arguments, the torques go back as the result, and the command and state
+            messages leave through the loop's non-blocking hand-off. Features, parameter sets
+            and ``controller/reset`` then reach the core at the start of the loop's next step
+            (its mailbox), never in the middle of one.
 All gains are parameters with ranges, live-tunable (``visforce param set /controller K_d
 "[25.0, 2.0]"``); structural ones (theorem, estimate error) restart the controller core.
 """
@@ -61,6 +67,13 @@ from visforce_runtime.node_main import run_node
 from visforce_runtime.params import P, declare
 from visforce_runtime.rejects import Rejections
 from visforce_runtime.rt import set_fifo_priority
+from visforce_runtime.rtloop import (
+    LatenessHistogram,
+    Mailbox,
+    PublishHandoff,
+    register_answerer,
+    unregister_answerer,
+)
 
 _header = builder(Header)
 _command, _state = builder(JointEffortCommand), builder(VisualForceControllerState)
@@ -107,6 +120,14 @@ PARAMS = [
         read_only=True,
     ),
     P("joint_names", ["joint1", "joint2"], "joint names, in command order", length=2),
+    P(
+        "state_every",
+        1,
+        "publish controller/state every this many steps (1: every step; more cuts the 1 kHz "
+        "topic for a graph of many processes, at the cost of the bag's detail)",
+        1,
+        1000,
+    ),
     *ControllerConfig.params(),
 ]
 CONFIG_KEYS = frozenset(p.name for p in ControllerConfig.SPEC)  # the core's, live-tunable
@@ -166,6 +187,7 @@ class ControllerNode(Node):
             ),
         )
         self._hold = False
+        self._steps = 0  # control steps since start (state_every)
         self.pub_hold.publish(Bool(data=False))
         self.create_service(Trigger, "controller/reset", self._on_reset)
         self._joint_names = list(self.p["joint_names"])
@@ -175,7 +197,13 @@ class ControllerNode(Node):
             has_publisher=lambda topic: self._subs[topic].get_publisher_count() > 0,
         )
         self._reset_buffers()
-        self.lateness: list[float] = []
+        self.lateness = LatenessHistogram()  # realtime, by message: state stamp to answer
+        # realtime in the sim's process: the sim's loop calls rt_answer (rt_attach)
+        self._loop: Mailbox | None = None
+        self._handoff: PublishHandoff | None = None
+        self._js_topic = self.resolve_topic_name("joint_states")
+        if not self.lockstep:
+            register_answerer(self._js_topic, self)
         if self.lockstep:
             self.create_timer(0.005, self._try_step)  # enforces sync_timeout_s
         # realtime only: in lockstep a FIFO controller gains nothing and starves the recorder
@@ -206,11 +234,58 @@ class ControllerNode(Node):
         except (ValueError, TypeError) as exc:
             return str(exc)
         if STRUCTURAL & gains.keys():
-            self.ctrl = VisualForceController(cfg, self.ctrl.Y_dyn)
-            self.get_logger().info(f"restarted the controller core for {sorted(gains)}")
+
+            def apply() -> None:
+                self.ctrl = VisualForceController(cfg, self.ctrl.Y_dyn)
+                self.get_logger().info(f"restarted the controller core for {sorted(gains)}")
+
         else:
-            self.ctrl.set_gains(**{k: getattr(cfg, k) for k in gains})
+
+            def apply() -> None:
+                self.ctrl.set_gains(**{k: getattr(cfg, k) for k in gains})
+
+        self._in_loop(apply)
         return None
+
+    def _in_loop(self, fn: Any) -> None:
+        """Run ``fn`` on the core now, or, while a realtime loop answers through us, at the
+        start of its next step."""
+        if self._loop is not None:
+            self._loop.post(fn)
+        else:
+            fn()
+
+    # ---- the direct answer (visforce_runtime.rtloop.Answerer) --------------------------
+    def rt_attach(self, mailbox: Mailbox | None, handoff: PublishHandoff | None) -> bool:
+        """A realtime loop of this process answers its states through :meth:`rt_answer`
+        (None, None: it stopped; back to messages). Declined in lockstep."""
+        if self.lockstep:
+            return False
+        self._loop, self._handoff = mailbox, handoff
+        return True
+
+    def rt_answer(self, js: JointState, wrench: np.ndarray | None) -> list[float] | None:
+        """Answer the state ``js`` with ``wrench`` (the sim's, of the same step), in the
+        loop's thread; returns the torques, or None for an input that fails its entry check
+        (the sim's watchdog then acts, as for a missing answer)."""
+        if wrench is not None:
+            lim = self.ctrl.cfg.wrench_range_N
+            if abs(wrench[0]) <= lim and abs(wrench[1]) <= lim and abs(wrench[2]) <= lim:
+                self._last_wrench = wrench
+            else:
+                self._reject("jr3/wrench.wrench.force", f"force {wrench} N: ignored")
+        if not self._state_ok(js):
+            return None
+        return self._compute(js, self._last_wrench, self._last_traj)
+
+    def _publish(self, pub: Any, msg: Any) -> None:
+        if self._handoff is None:
+            pub.publish(msg)
+        elif not self._handoff.publish(pub, msg):
+            self.get_logger().error(
+                f"{pub.topic_name}: the publish hand-off is full; message dropped",
+                throttle_duration_sec=1.0,
+            )
 
     def _reset_buffers(self) -> None:
         self.sync.reset()
@@ -242,6 +317,8 @@ class ControllerNode(Node):
 
     # ---- inputs ------------------------------------------------------------------------
     def _on_wrench(self, w: WrenchStamped) -> None:
+        if self._loop is not None:
+            return  # the sim's loop hands us its wrench (rt_answer); this is the bag's copy
         f = w.wrench.force
         lim = self.ctrl.cfg.wrench_range_N  # NaN fails it too
         if not (abs(f.x) <= lim and abs(f.y) <= lim and abs(f.z) <= lim):
@@ -299,7 +376,7 @@ class ControllerNode(Node):
                 )
             self._try_step()
         else:
-            self._apply_features(msg)
+            self._in_loop(lambda: self._apply_features(msg))
 
     def _apply_features(self, msg: ImageFeatures) -> None:
         if msg.status == ImageFeatures.TRACKING and len(msg.u) >= 1 and len(msg.v) >= 1:
@@ -319,18 +396,25 @@ class ControllerNode(Node):
                 self._reject("tracker/features.status", f"status {msg.status} taken as LOST")
             self.ctrl.lose_vision()
 
-    def _on_state(self, js: JointState) -> None:
+    def _state_ok(self, js: JointState) -> bool:
         if len(js.position) != 2 or not all(map(math.isfinite, js.position)):
             self._reject(
                 "joint_states.position",
                 f"need 2 finite positions, got {list(js.position)}; not answered (the sim's "
                 "watchdog applies its safe torque)",
             )
-            return
+            return False
         if js.name and list(js.name) != self._joint_names:
             self._reject(
                 "joint_states.name", f"joints {list(js.name)}, expected {self._joint_names}"
             )
+            return False
+        return True
+
+    def _on_state(self, js: JointState) -> None:
+        if self._loop is not None:
+            return  # answered in the sim's loop (rt_answer); this is the bag's copy
+        if not self._state_ok(js):
             return
         if self.lockstep:
             k = _ns(js.header.stamp)
@@ -351,8 +435,7 @@ class ControllerNode(Node):
             self._try_step()
         else:
             self._compute(js, self._last_wrench, self._last_traj)
-            late = time.time() - _ns(js.header.stamp) / NS
-            self.lateness.append(late)
+            self.lateness.add(time.time_ns() - _ns(js.header.stamp))
 
     # ---- lockstep synchronisation ----------------------------------------------------
     def _try_step(self) -> None:
@@ -399,7 +482,11 @@ class ControllerNode(Node):
                     self.ctrl.lose_vision()
 
     # ---- the control step ------------------------------------------------------------
-    def _compute(self, js: JointState, force: np.ndarray, traj: VisualForceTrajectory | None):
+    def _compute(
+        self, js: JointState, force: np.ndarray, traj: VisualForceTrajectory | _Refused | None
+    ) -> list[float]:
+        """One control step answering ``js``: publishes the command and the state; returns
+        the torques."""
         t0 = time.perf_counter()
         t = _ns(js.header.stamp) / NS
         des = None
@@ -419,56 +506,84 @@ class ControllerNode(Node):
         # new messages per publish (in a container with intra-process delivery the subscribers
         # get the very objects), built by visforce_runtime.fastmsg, far cheaper than the
         # message's constructor and setters; the core's arrays are new every step
-        self.pub_cmd.publish(
-            _command(header=_header(stamp=js.header.stamp), name=self._joint_names,
-                     effort=out.tau.tolist())
-        )  # fmt: skip
+        tau = out.tau.tolist()
+        self._publish(
+            self.pub_cmd,
+            _command(header=_header(stamp=js.header.stamp), name=self._joint_names, effort=tau),
+        )
         stale = out.phase == 4
         if stale != self._hold:  # the designer stops the task clock while we hold
             self._hold = stale
-            self.pub_hold.publish(Bool(data=self._hold))
-        self.pub_state.publish(
-            _state(
-                header=_header(stamp=js.header.stamp),
-                phase=out.phase,
-                theorem=int(self.p["theorem"]),
-                x_s=out.x_s,
-                x_s_dot=out.x_s_dot,
-                delta_x_s=out.delta_x_s,
-                delta_x_s_dot=out.delta_x_s_dot,
-                s_s_delta=out.s_s_delta,
-                s_vs=out.s_vs,
-                lambda_meas=float(out.lambda_meas),
-                delta_lambda=float(out.delta_lambda),
-                delta_f=float(out.delta_f),
-                s_f_delta=float(out.s_f_delta),
-                s_vf=float(out.s_vf),
-                s_q_hat=out.s_q_hat,
-                q_dot_r=out.q_dot_r,
-                theta_hat=out.theta_hat.tolist(),
-                tau=out.tau,
-                tau_saturated=out.saturated.tolist(),
-                vision_stale=stale,
-                vision_age_s=float(min(out.vision_age_s, 1e9)),
-                compute_time_s=time.perf_counter() - t0,
-                hold_reason=out.hold_reason,
-                rejected_inputs=self.rejected.total + self.ctrl.rejected_desired,
+            self._publish(self.pub_hold, Bool(data=self._hold))
+        self._steps += 1
+        if self._steps % self.p["state_every"]:
+            return tau
+        stamp, compute_s = js.header.stamp, time.perf_counter() - t0
+        rejected = self.rejected.total + self.ctrl.rejected_desired
+        if self._handoff is None:
+            self.pub_state.publish(self._state_msg(out, stamp, compute_s, rejected))
+        else:  # built by the executor thread, off the loop (out's arrays are this step's own)
+            self._handoff.publish_built(
+                self.pub_state, lambda: self._state_msg(out, stamp, compute_s, rejected)
             )
+        return tau
+
+    def _state_msg(
+        self, out: Any, stamp: Any, compute_s: float, rejected: int
+    ) -> VisualForceControllerState:
+        """The controller/state message of one step (every internal signal of ``out``)."""
+        stale = out.phase == 4
+        return _state(
+            header=_header(stamp=stamp),
+            phase=out.phase,
+            theorem=int(self.p["theorem"]),
+            x_s=out.x_s,
+            x_s_dot=out.x_s_dot,
+            delta_x_s=out.delta_x_s,
+            delta_x_s_dot=out.delta_x_s_dot,
+            s_s_delta=out.s_s_delta,
+            s_vs=out.s_vs,
+            lambda_meas=float(out.lambda_meas),
+            delta_lambda=float(out.delta_lambda),
+            delta_f=float(out.delta_f),
+            s_f_delta=float(out.s_f_delta),
+            s_vf=float(out.s_vf),
+            s_q_hat=out.s_q_hat,
+            q_dot_r=out.q_dot_r,
+            theta_hat=out.theta_hat.tolist(),
+            tau=out.tau,
+            tau_saturated=out.saturated.tolist(),
+            vision_stale=stale,
+            vision_age_s=float(min(out.vision_age_s, 1e9)),
+            compute_time_s=compute_s,
+            hold_reason=out.hold_reason,
+            rejected_inputs=rejected,
         )
 
     def _on_reset(self, _req: Trigger.Request, resp: Trigger.Response) -> Trigger.Response:
-        self.ctrl.reset()
-        self._reset_buffers()
+        def reset() -> None:
+            self.ctrl.reset()
+            self._reset_buffers()
+
+        try:
+            if self._loop is not None:  # at the loop's next step start
+                self._loop.call(reset, timeout_s=2.0)
+            else:
+                reset()
+        except TimeoutError as exc:
+            resp.success, resp.message = False, f"controller/reset: {exc}"
+            return resp
         resp.success, resp.message = True, "controller reset (theta_hat = 0, INIT)"
         return resp
 
     def destroy_node(self) -> None:
-        if self.lateness:
-            a = np.asarray(self.lateness) * 1e3
+        unregister_answerer(self._js_topic, self)
+        if self.lateness.count:
+            lat = self.lateness.summary()
             print(
-                f"[controller] answer lateness over {a.size} states: p50 "
-                f"{np.percentile(a, 50):.3f} ms, p99 {np.percentile(a, 99):.3f} ms, "
-                f"misses > 2 ms: {int((a > 2.0).sum())}",
+                f"[controller] answer lateness over {lat['steps']} states: p50 "
+                f"{lat['p50_ms']:.3f} ms, p99 {lat['p99_ms']:.3f} ms, "
+                f"misses > 2 ms: {self.lateness.count_over(2_000_000)}",
                 flush=True,
             )
         super().destroy_node()

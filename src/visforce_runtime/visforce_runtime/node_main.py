@@ -22,6 +22,7 @@ _STOP = threading.Event()  # set by the first SIGINT/SIGTERM
 DRAIN_S = 0.2  # [s] after a stop request: callbacks still served (inputs already received)
 SPIN_SLICE_S = 0.05  # [s] spin() reads the stop flag at least this often
 _NEVER = Future()  # never completes: spin_until_future_complete then runs to its timeout
+SWITCH_INTERVAL_S = 2e-4  # [s] sys.setswitchinterval of every node process
 FLUSH_TIMEOUT_S = 1.5  # [s] within `visforce launch`'s 2 s between SIGINT and SIGTERM
 
 
@@ -161,7 +162,7 @@ def run_nodes(
     """
     # Threads (executor, render, deadline loops) hand the GIL over within 0.2 ms rather than
     # the default 5 ms, which would make a 1 kHz loop miss its deadlines.
-    sys.setswitchinterval(2e-4)
+    sys.setswitchinterval(SWITCH_INTERVAL_S)
     rclpy.init(
         args=sys.argv if args is None else args, signal_handler_options=SignalHandlerOptions.NO
     )

@@ -223,17 +223,15 @@ class EyeInHandSimNode(SimNode):
 
     def _publish_station_state(self, stamp: Time) -> None:
         q, qd = self.station.joint_state()
-        self.pub_js.publish(
-            _joint_state(
-                header=_header(stamp=stamp),
-                name=self._joint_names,
-                position=q.tolist(),
-                velocity=qd.tolist(),
-                effort=[],
-            )
+        self._state_msg = _joint_state(
+            header=_header(stamp=stamp),
+            name=self._joint_names,
+            position=q.tolist(),
+            velocity=qd.tolist(),
+            effort=[],
         )
-        if self.p["publish_ground_truth"]:
-            self.pub_gt.publish(self._ground_truth_msg(stamp))
+        self._wrench_now = None
+        self._pub(self.pub_js, self._state_msg)
 
     def _ground_truth_msg(self, stamp: Time) -> EyeInHandGroundTruth:
         g = self.station.ground_truth()

@@ -19,10 +19,19 @@ Clocks (parameter ``clock_mode``):
             and the sim steps on the wall clock in that safe state until a controller answers
             again (an answer to any of the last 50 states resumes lockstep), so a dead
             controller never hangs it.
-  realtime  the sim steps on absolute 1 ms wall-clock deadlines and holds the last command
-            (zero-order hold); no valid command for ``realtime.command_timeout_s`` after the
-            first state no command has followed yet -> safe torque (the sim's own lateness is
-            not counted against the controller).
+  realtime  the sim steps on absolute 1 ms wall-clock deadlines, in a thread of its own that
+            sleeps to each deadline (:class:`visforce_runtime.rtloop.DeadlineLoop`), and holds
+            the last command (zero-order hold); no valid command for
+            ``realtime.command_timeout_s`` after the first state no command has followed yet
+            -> safe torque (the sim's own lateness is not counted against the controller).
+            The loop publishes through a non-blocking hand-off drained by the executor thread
+            (:class:`~visforce_runtime.rtloop.PublishHandoff`); commands, ``sim/reset`` and
+            parameter sets reach it at the start of a step (its mailbox). A controller in the
+            same process (a container) answers each state by a direct call in the loop's
+            thread (``realtime.direct_answer``), with no message round trip; its command is
+            still published, for the bag. At exit the sim prints one ``[sim] realtime:`` line
+            of JSON: steps, real-time factor, resynchronisations, lateness p50/p99/max, late
+            answers, safe-torque timeouts, camera frames captured and skipped.
 Rendering runs in a process of its own (``render_process``), so it never stalls the physics;
 at most ``camera.max_in_flight`` frames render at once. In lockstep the frame is published
 ``camera.latency_s`` after capture, waiting for the render if needed (deterministic); in
@@ -40,6 +49,8 @@ form a valid config and apply at the next ``sim/reset``.
 from __future__ import annotations
 
 import contextlib
+import gc
+import json
 import time
 from typing import Any
 
@@ -50,7 +61,7 @@ from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import CameraInfo, Image, JointState
-from std_msgs.msg import Header
+from std_msgs.msg import Empty, Header
 from std_srvs.srv import Trigger
 
 from visforce_msgs.msg import ConstrainedGroundTruth, JointEffortCommand
@@ -58,6 +69,14 @@ from visforce_runtime.fastmsg import builder
 from visforce_runtime.node_main import executor_alive, run_node, spin, spin_for
 from visforce_runtime.params import P, declare
 from visforce_runtime.rt import set_fifo_priority
+from visforce_runtime.rtloop import (
+    DeadlineLoop,
+    LatenessHistogram,
+    Mailbox,
+    PublishHandoff,
+    find_answerer,
+    pin_thread,
+)
 from visforce_sim.render_process import SLOTS, ProcessRenderer, RenderJob
 from visforce_sim.station import Station, StationConfig
 from visforce_sim.watchdog import Watchdog, WatchdogConfig
@@ -65,6 +84,9 @@ from visforce_sim.watchdog import Watchdog, WatchdogConfig
 NS_PER_STEP = 1_000_000  # 1 ms physics / control period
 DT = 1e-3
 RESYNC_WINDOW_NS = 50 * NS_PER_STEP  # degraded lockstep: answers this recent resume lockstep
+DRAIN_MARGIN_NS = 200_000  # realtime: the executor stops publishing this long before a deadline
+CATCH_UP_AFTER_S = 0.02  # realtime: a step this late follows a stall of the process ...
+CATCH_UP_WAIT_S = 0.002  # ... then, until on time again, wait this long for each answer
 
 #: the parameters of every station's node: clocks, start, watchdog timing, camera pipeline
 COMMON_PARAMS = [
@@ -137,6 +159,32 @@ COMMON_PARAMS = [
         1e-3,
         1.0,
         unit="s",
+    ),
+    P(
+        "realtime.report_period_s",
+        60.0,
+        "realtime clock: log the loop's lateness, late answers and timeouts over each such "
+        "period of wall time (0: only at exit)",
+        0.0,
+        3600.0,
+        unit="s",
+    ),
+    P(
+        "realtime.cpu",
+        -1,
+        "realtime clock: run the loop's thread and this process's executor thread on this CPU "
+        "only (-1: any), the loop one SCHED_FIFO level above the executor: the two then hand "
+        "the interpreter over on one core, and the loop is never interrupted by the executor",
+        -1,
+        1023,
+        read_only=True,
+    ),
+    P(
+        "realtime.direct_answer",
+        True,
+        "realtime clock, a controller in this process (a container): it answers each state by "
+        "a call in the loop's thread instead of a message round trip",
+        read_only=True,
     ),
     P("camera.enabled", True, "render and publish camera frames (only at start)"),
     P("camera.rate_hz", 30.0, "camera frame rate", 1.0, 120.0, unit="Hz"),
@@ -235,12 +283,36 @@ class SimNode(Node):
         self._joint_names = list(self.station.joint_names)
 
         self._renderer: ProcessRenderer | None = None
+        # realtime: the loop's mailbox (requests from the executor thread) and its
+        # non-blocking publisher, drained by the executor thread every millisecond
+        self.mailbox = Mailbox(on_error=self._loop_error)
+        self.handoff = PublishHandoff(on_error=self._publish_error)
+        self._rt_loop: DeadlineLoop | None = None
+        self._answerer = None
+        self._direct_answered = False
+        self._answered_at: float | None = None  # realtime: when state k's answer came
+        self._catching_up = False  # realtime: behind after a stall, answers awaited
+        self.answers_due = 0  # realtime: states whose answer was due by the next deadline
+        self.late_answers = 0  # ... and came after it (or never)
+        self.frames_captured = 0
+        self.frames_published = 0
+        if not self.lockstep:
+            # the loop wakes the executor thread with a message on a hidden topic of this
+            # node, at most one in flight: what the loop handed over since is drained with it.
+            # (rclpy's EventsExecutor has no guard conditions, and resetting one of its timers
+            # from the loop's thread once left the executor spinning.) A 20 ms timer catches
+            # anything left.
+            wake_qos = QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT)
+            self._wake_pub = self.create_publisher(Empty, "~/_rt_wake", wake_qos)
+            self.create_subscription(Empty, "~/_rt_wake", self._on_drain, wake_qos)
+            self._wake_msg = Empty()
+            self._wake_pending = False
+            self.create_timer(0.02, self._on_drain)
         # realtime only: in lockstep a FIFO sim gains nothing and starves the recorder
         problem = None if self.lockstep else set_fifo_priority(int(self.p["sched_priority"]))
         if problem:
             self.get_logger().warn(f"sched_priority: {problem}")
         self._start_renderer()
-        self.lateness: list[float] = []  # realtime: lateness of each step [s]
         self.frames_dropped = 0
 
         self._t_created = time.monotonic()
@@ -339,6 +411,7 @@ class SimNode(Node):
         if self._stopped:
             return
         if self._renderer is not None and self._is_capture_step(self._k):
+            self.frames_captured += 1
             latency = int(round(self.p["camera.latency_s"] / DT))
             try:
                 if self._renderer.in_flight() >= self.p["camera.max_in_flight"]:
@@ -379,7 +452,9 @@ class SimNode(Node):
         return k == 0 or int(k * DT * rate + 1e-9) != int((k - 1) * DT * rate + 1e-9)
 
     def _now_ns(self) -> int:
-        return self._k * NS_PER_STEP if self.lockstep else self.get_clock().now().nanoseconds
+        # realtime: the wall clock (the ROS clock of a node without use_sim_time), read
+        # directly: rclpy's Clock.now() costs ten times more, in the loop
+        return self._k * NS_PER_STEP if self.lockstep else time.time_ns()
 
     def _publish_state(self) -> None:
         stamp = stamp_of(self._now_ns())
@@ -391,6 +466,12 @@ class SimNode(Node):
         if self.lockstep:
             self.pub_clock.publish(_clock(clock=stamp))
         self._publish_station_state(stamp)
+        if self._answerer is None:  # else after the answer (_rt_step): it waits for nobody
+            self._publish_ground_truth(stamp)
+
+    def _publish_ground_truth(self, stamp: Time) -> None:
+        if self.p["publish_ground_truth"]:
+            self._pub(self.pub_gt, self._ground_truth_msg(stamp))
 
     def _publish_station_state(self, stamp: Time) -> None:
         """The station's state messages of this step (all stamped ``stamp``)."""
@@ -399,26 +480,37 @@ class SimNode(Node):
         f, t = self.station.wrench()
         fx, fy, fz = f.tolist()
         tx, ty, tz = t.tolist()
-        self.pub_wrench.publish(
+        self._pub(
+            self.pub_wrench,
             _wrench_stamped(
                 header=_header(stamp=stamp, frame_id="jr3"),
                 wrench=_wrench(
                     force=_vector3(x=fx, y=fy, z=fz), torque=_vector3(x=tx, y=ty, z=tz)
                 ),
-            )
+            ),
         )
+        self._wrench_now = f  # the direct answer's wrench (realtime)
         q, qd, tau = self.station.joint_state()
-        self.pub_js.publish(
-            _joint_state(
-                header=_header(stamp=stamp),
-                name=self._joint_names,
-                position=q.tolist(),
-                velocity=qd.tolist(),
-                effort=tau.tolist(),
-            )
+        self._state_msg = _joint_state(
+            header=_header(stamp=stamp),
+            name=self._joint_names,
+            position=q.tolist(),
+            velocity=qd.tolist(),
+            effort=tau.tolist(),
         )
-        if self.p["publish_ground_truth"]:
-            self.pub_gt.publish(self._ground_truth_msg(stamp))
+        self._pub(self.pub_js, self._state_msg)
+
+    def _pub(self, pub: Any, msg: Any) -> None:
+        """Publish: at once in lockstep; realtime: through the loop's non-blocking hand-off
+        (the executor thread publishes it within a millisecond)."""
+        if self.lockstep:
+            pub.publish(msg)
+        elif not self.handoff.publish(pub, msg):
+            self.get_logger().error(
+                f"{pub.topic_name}: the publish hand-off is full ({self.handoff.dropped} "
+                "dropped): the executor thread does not keep up",
+                throttle_duration_sec=1.0,
+            )
 
     def _ground_truth_msg(self, stamp: Time) -> ConstrainedGroundTruth:
         g = self.station.ground_truth()  # fresh arrays: the message takes them as they are
@@ -447,20 +539,28 @@ class SimNode(Node):
             if not self.lockstep and not job.done():
                 return  # realtime: latency = max(latency_s, render time)
             self._pending.pop(0)
-            try:
-                frame = job.result(timeout=10.0)  # lockstep: wait, for determinism
-            except Exception as exc:  # a failed render loses a frame, never the sim
-                self.get_logger().error(f"camera render failed: {exc}", throttle_duration_sec=1.0)
-                continue
-            img = Image()
-            img.header.stamp, img.header.frame_id = stamp_of(capture_ns), "camera_optical"
-            img.height, img.width = frame.shape[0], frame.shape[1]
-            img.encoding, img.is_bigendian, img.step = "rgb8", 0, frame.shape[1] * 3
-            img.data = frame.tobytes()
-            info = self._camera_info_msg()
-            info.header = img.header
-            self.pub_img.publish(img)
-            self.pub_info.publish(info)
+            if self.lockstep:
+                self._publish_frame(capture_ns, job)
+            else:  # the copy and the publish are the executor thread's, not the loop's
+                self.handoff.defer(lambda c=capture_ns, j=job: self._publish_frame(c, j))
+
+    def _publish_frame(self, capture_ns: int, job: RenderJob) -> None:
+        """Publish one rendered frame and its camera info (stamp = capture)."""
+        try:
+            frame = job.result(timeout=10.0)  # lockstep: wait, for determinism
+        except Exception as exc:  # a failed render loses a frame, never the sim
+            self.get_logger().error(f"camera render failed: {exc}", throttle_duration_sec=1.0)
+            return
+        img = Image()
+        img.header.stamp, img.header.frame_id = stamp_of(capture_ns), "camera_optical"
+        img.height, img.width = frame.shape[0], frame.shape[1]
+        img.encoding, img.is_bigendian, img.step = "rgb8", 0, frame.shape[1] * 3
+        img.data = frame.tobytes()
+        info = self._camera_info_msg()
+        info.header = img.header
+        self.pub_img.publish(img)
+        self.pub_info.publish(info)
+        self.frames_published += 1
 
     def _camera_info_msg(self) -> CameraInfo:
         ci = self._camera_info_dict()
@@ -474,10 +574,13 @@ class SimNode(Node):
     # ---- commands and watchdog ---------------------------------------------------------
     def _on_command(self, msg: JointEffortCommand) -> None:
         if not self.lockstep:
-            if self.watchdog.command(msg.name, self._command_values(msg), time.monotonic()):
-                self._answered = True  # (any valid command: the latest is the one applied)
-            else:
-                self._log_rejected()
+            if self._answerer is not None:
+                return  # answered in the loop (direct); this is the bag's copy
+            arrived = time.monotonic()
+            stamp = (msg.header.stamp.sec, msg.header.stamp.nanosec)
+            names, values = msg.name, self._command_values(msg)
+            # applied at the loop's next step start, never while a step runs
+            self.mailbox.post(lambda: self._take_command(names, values, stamp, arrived))
             return
         if (msg.header.stamp.sec, msg.header.stamp.nanosec) != self._state_stamp:
             # Answers an older state: stale, ignored -- unless the sim is stepping alone
@@ -498,6 +601,18 @@ class SimNode(Node):
             self.get_logger().info("a controller answers again: lockstep resumed")
         self._started = True
         self._step(tau)
+
+    def _take_command(
+        self, names: Any, values: Any, stamp: tuple[int, int] | None, arrived: float
+    ) -> None:
+        """Realtime: offer a command to the watchdog (the latest valid one is held); one
+        answering the state last sent marks it answered at ``arrived``."""
+        if self.watchdog.command(names, values, arrived):
+            self._answered = True  # (any valid command: the latest is the one applied)
+            if stamp == self._state_stamp and self._answered_at is None:
+                self._answered_at = arrived
+        else:
+            self._log_rejected()
 
     def _log_rejected(self) -> None:
         self.get_logger().warn(
@@ -621,32 +736,75 @@ class SimNode(Node):
         self._step(self._safe_tau())
 
     def spin(self, executor) -> None:
-        """Spin: lockstep is event-driven; realtime runs the 1 kHz deadline loop here, in the
-        one thread that also serves the callbacks (commands) until each absolute deadline."""
+        """Spin: lockstep is event-driven; realtime runs the 1 kHz loop in a thread of its own
+        (:meth:`_rt_step`) while this thread serves the executor: commands, the publish
+        hand-off, services, parameters."""
         if self.lockstep:
             spin(executor)
             return
         self._realtime_start(executor)
-        self._publish_state()  # state 0, now that every subscriber is matched
-        next_t = time.monotonic()
-        while executor_alive(executor) and not self._stopped:
-            next_t += DT
-            waited = False
-            while (left := next_t - time.monotonic()) > 0 and executor_alive(executor):
-                spin_for(executor, left)
-                waited = True
-            if not waited and not self._answered and executor_alive(executor):
-                # late, with the last state unanswered: one executor turn (~0.1 ms) serves
-                # what has arrived first. With the controller in this process (a container)
-                # that is where its answer is computed: a stall of the process then delays
-                # the loop for its length instead of stepping it open on a held command.
-                # (On time, an answer still missing at the deadline is the controller's
-                # lateness: the sim steps on the held command, as a drive would.)
-                spin_for(executor, 0.0)
-            now = time.monotonic()
-            late = now - next_t
-            if late > 0.1:  # hopelessly behind (process suspended?): resynchronise
-                next_t = now
+        if self.p["realtime.direct_answer"]:
+            answerer = find_answerer(self.pub_js.topic_name)
+            if answerer is not None and answerer.rt_attach(self.mailbox, self.handoff):
+                self._answerer = answerer
+                self._direct_answered = True
+                self.get_logger().info(
+                    "realtime: the controller in this process answers each state directly"
+                )
+        prio, cpu = int(self.p["sched_priority"]), int(self.p["realtime.cpu"])
+        problem = pin_thread(cpu)  # this (the executor's) thread, beside the loop's
+        if problem:
+            self.get_logger().warn(f"realtime.cpu: {problem}")
+        self._rt_loop = loop = DeadlineLoop(
+            NS_PER_STEP,
+            self._rt_step,
+            mailbox=self.mailbox,
+            priority=prio + 1 if prio > 0 else 0,
+            cpu=cpu,
+            name="sim-loop",
+        )
+        # what exists now (modules, classes, the nodes, the model) leaves the cyclic
+        # collector's view: an automatic full collection of this heap took about 90 ms, long
+        # enough to stall the loop; afterwards one scans only what the run itself made
+        gc.collect()
+        gc.freeze()
+        loop.start()
+        try:
+            while executor_alive(executor) and loop.alive:
+                spin_for(executor, 0.05)
+        finally:
+            loop.stop()
+            self.handoff.drain()  # the last steps' messages (the recorder's finish takes them)
+            if self._answerer is not None:
+                self._answerer.rt_attach(None, None)
+                self._answerer = None
+        if loop.priority_problem:
+            self.get_logger().warn(f"sched_priority: {loop.priority_problem}")
+        if loop.error is not None:
+            self.get_logger().error(
+                f"realtime loop stopped: {type(loop.error).__name__}: {loop.error}"
+            )
+
+    def _rt_step(self, k: int) -> bool:
+        """One step of the realtime loop (its thread), at the deadline of step ``k``:
+        the held command (or the safe torque), the physics, the state's messages, and with a
+        direct answerer its answer. Returns False at the end (``max_duration_s``)."""
+        now = time.monotonic()
+        deadline = self._rt_loop.deadline_ns * 1e-9 if self._rt_loop is not None else now
+        if k == 0:  # state 0, now that every subscriber is matched
+            self._publish_state()
+        else:
+            late = now - deadline
+            if late > CATCH_UP_AFTER_S:  # a stall of the process: catch up answered
+                self._catching_up = True
+            elif late <= DT:
+                self._catching_up = False
+            if self._catching_up and self._answered_at is None and self._answerer is None:
+                self._await_answer(now + CATCH_UP_WAIT_S)
+                now = time.monotonic()
+            self.answers_due += 1  # state k-1's answer: before this deadline?
+            if self._answered_at is None or self._answered_at > deadline:
+                self.late_answers += 1
             before = self.watchdog.timeouts
             ok = self.watchdog.check_timeout(now) == Watchdog.OK
             tau = self.watchdog.torque(now, self._true_qdot()) if ok else self._safe_tau()
@@ -654,10 +812,65 @@ class SimNode(Node):
                 self.get_logger().warn(
                     f"{self.watchdog.reason}: applying the safe torque", throttle_duration_sec=1.0
                 )
+            self._answered_at = None
             self._step(tau)
-            self.lateness.append(max(0.0, late))
-            if len(self.lateness) >= 200_000:
-                del self.lateness[:100_000]
+        if self._answerer is not None:  # every state published is answered, the last too
+            values = self._answerer.rt_answer(self._state_msg, self._wrench_now)
+            if values is not None:
+                t = time.monotonic()
+                self._take_command(self._joint_names, values, self._state_stamp, t)
+            self._publish_ground_truth(self._state_msg.header.stamp)  # the answer first
+        period = self.p["realtime.report_period_s"]
+        if period > 0 and k > 0 and k % max(1, int(round(period / DT))) == 0:
+            window = self._rt_loop.lateness.take_window() if self._rt_loop else None
+            counts = (self.late_answers, self.answers_due, int(self.watchdog.timeouts))
+            self.handoff.defer(lambda: self._log_window(k, window, counts))
+        if not self._wake_pending and self.handoff.pending:
+            self._wake_pending = True
+            self._wake_pub.publish(self._wake_msg)  # through DDS: another thread's
+        return not self._stopped
+
+    def _log_window(self, k: int, window: Any, counts: tuple[int, int, int]) -> None:
+        """The ``[sim] realtime window`` line (the executor thread formats it, not the loop)."""
+        if window is None:
+            return
+        w = {"step": k, **LatenessHistogram.window_summary(window)}
+        late, due, timeouts = counts
+        w.update(late_answers=late, answers_due=due, safe_torque_timeouts=timeouts)
+        print(f"[sim] realtime window: {json.dumps(w)}", flush=True)
+
+    def _await_answer(self, until: float) -> None:
+        """Behind the wall clock (after a stall of the process) with the last state still
+        unanswered by a controller of another thread: wait for its answer, a little, so that
+        the steps caught up are answered one by one rather than run open on the held command
+        into the watchdog's timeout."""
+        while self._answered_at is None and time.monotonic() < until:
+            time.sleep(1e-4)
+            self.mailbox.drain()
+
+    def _on_drain(self, _msg: Any = None) -> None:
+        self._wake_pending = False
+        loop = self._rt_loop
+        # publish until shortly before the loop's next deadline; the rest goes at its next wake
+        until = None
+        if loop is not None and loop.alive:  # the first deadline not yet passed, less a margin
+            now = time.monotonic_ns()
+            ahead = loop.deadline_ns + NS_PER_STEP
+            if ahead < now:
+                ahead += ((now - ahead) // NS_PER_STEP + 1) * NS_PER_STEP
+            until = ahead - DRAIN_MARGIN_NS if ahead - now > DRAIN_MARGIN_NS else None
+        self.handoff.drain(until_ns=until)
+
+    def _loop_error(self, exc: BaseException) -> None:
+        self.get_logger().error(
+            f"realtime: a request to the loop failed: {type(exc).__name__}: {exc}",
+            throttle_duration_sec=1.0,
+        )
+
+    def _publish_error(self, exc: BaseException) -> None:
+        self.get_logger().error(
+            f"realtime: a publish failed: {type(exc).__name__}: {exc}", throttle_duration_sec=1.0
+        )
 
     def _start_renderer(self) -> None:
         """(Re)start the render process for the current station config (camera on)."""
@@ -676,6 +889,15 @@ class SimNode(Node):
                 self.get_logger().warn(f"camera.render_priority: {problem}")
 
     def _on_reset(self, _req: Trigger.Request, resp: Trigger.Response) -> Trigger.Response:
+        try:  # realtime: at the loop's next step start (a renderer restart takes seconds)
+            self.mailbox.call(self._reset, timeout_s=15.0)
+        except TimeoutError as exc:
+            resp.success, resp.message = False, f"sim/reset: {exc}"
+            return resp
+        resp.success, resp.message = True, "station reset to its initial state"
+        return resp
+
+    def _reset(self) -> None:
         self._make_station()
         if self._renderer is not None and self._station_cfg != self._render_cfg:
             # the scene changed (camera, target, ...): render it, not the one of the start
@@ -689,23 +911,61 @@ class SimNode(Node):
         self._first_published = not self.lockstep
         if not self.lockstep:
             self._publish_state()
-        resp.success, resp.message = True, "station reset to its initial state"
-        return resp
+            if self._answerer is not None:
+                self._publish_ground_truth(self._state_msg.header.stamp)
+            self._answered_at = None
+
+    def realtime_report(self) -> dict[str, Any]:
+        """The realtime run's figures (the ``[sim] realtime:`` line)."""
+        loop = self._rt_loop
+        if loop is None:
+            return {"steps": 0}
+        lat = loop.lateness.summary()
+        return {
+            "steps": loop.steps,
+            "real_time_factor": loop.real_time_factor(),
+            "resynchronisations": loop.resynchronisations,
+            "overruns": loop.overruns,
+            "step_lateness_p50_ms": lat["p50_ms"],
+            "step_lateness_p99_ms": lat["p99_ms"],
+            "step_lateness_max_ms": lat["max_ms"],
+            "step_wall_p50_ms": loop.busy.summary()["p50_ms"],
+            "step_wall_p99_ms": loop.busy.summary()["p99_ms"],
+            "step_cpu_p50_ms": loop.cpu.summary()["p50_ms"],
+            "step_cpu_p99_ms": loop.cpu.summary()["p99_ms"],
+            "latest_wakes": [[k, round(ms, 3)] for k, ms in loop.worst_wakes()],
+            "direct_answer": self._direct_answered,
+            "answers_due": self.answers_due,
+            "late_answers": self.late_answers,
+            "late_answer_fraction": self.late_answers / max(self.answers_due, 1),
+            "safe_torque_timeouts": int(self.watchdog.timeouts),
+            "rejected_commands": int(self.watchdog.rejected),
+            "frames_captured": self.frames_captured,
+            "frames_skipped": self.frames_dropped,
+            "frames_published": self.frames_published,
+            "skipped_frames_fraction": self.frames_dropped / max(self.frames_captured, 1),
+            "publish_dropped": self.handoff.dropped,
+            "published": dict(self.handoff.published),
+        }
 
     def lateness_summary(self) -> str:
-        if not self.lateness:
+        loop = self._rt_loop
+        if loop is None or loop.lateness.count == 0:
             return "no realtime steps"
-        a = np.asarray(self.lateness) * 1e3
+        lat = loop.lateness.summary()
         return (
-            f"realtime step lateness over {a.size} steps: p50 {np.percentile(a, 50):.3f} ms, "
-            f"p99 {np.percentile(a, 99):.3f} ms, max {a.max():.3f} ms, "
-            f"late > 1 ms: {int((a > 1.0).sum())}"
+            f"realtime step lateness over {lat['steps']} steps: p50 {lat['p50_ms']:.3f} ms, "
+            f"p99 {lat['p99_ms']:.3f} ms, max {lat['max_ms']:.3f} ms, "
+            f"resynchronisations: {loop.resynchronisations}"
         )
 
     def destroy_node(self) -> None:
         self._stopped = True
+        if self._rt_loop is not None:
+            self._rt_loop.stop()
         if not self.lockstep:
             print(f"[sim] {self.lateness_summary()}", flush=True)
+            print(f"[sim] realtime: {json.dumps(self.realtime_report())}", flush=True)
         if self._renderer is not None:
             self._renderer.close()
         super().destroy_node()
