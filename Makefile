@@ -11,7 +11,7 @@ JOBS ?= 2
 .PHONY: help bootstrap build test test-unit lint format clean distclean
 
 help:
-	@echo "make demo [CLOCK=realtime] | make demo-sipvs | make test | make compare | make reproduce-sipvs | make bench | make lint"
+	@echo "make demo [CLOCK=realtime] | make demo-sipvs | make test | make compare | make reproduce-sipvs | make bench | make soak | make lint"
 
 bootstrap:
 	@scripts/bootstrap.sh
@@ -61,7 +61,13 @@ bench: bootstrap
 	@$(ENV) visforce run visforce_sim sim_bench && visforce run visforce_vision tracker_bench \
 	  && visforce run visforce_bringup controller_bench && visforce run visforce_bringup servo_bench \
 	  && visforce run visforce_vision point_tracker_bench && visforce run visforce_bringup eih_bench \
-	  && visforce run visforce_runtime ipc_bench && visforce run visforce_sim contact_check
+	  && visforce run visforce_runtime ipc_bench && visforce run visforce_sim contact_check \
+	  && visforce run visforce_bringup realtime_bench --out runs/rtbench
+
+# 10 minutes of the composed realtime graph with the recorder on (not part of `make test`)
+.PHONY: soak
+soak: bootstrap
+	@$(ENV) python -m visforce_bringup.soak --out runs/soak
 
 .PHONY: demo-sipvs
 demo-sipvs: bootstrap

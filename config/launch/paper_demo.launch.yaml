@@ -17,6 +17,7 @@ launch:
 - arg: {name: config, default: "$(find-pkg-share visforce_bringup)/config", description: "parameter files"}
 - arg: {name: intra, default: "true", description: "with compose: messages between the components skip DDS (visforce_runtime.intra)"}
 - arg: {name: compose, default: "true", description: "recorder, designer, controller and sim in one process (visforce_runtime container)"}
+- arg: {name: record_in_sim, default: "false", description: "with compose:=false: the recorder shares the sim's process, so the sim's 1 kHz topics reach it without crossing processes (false: a process of its own)"}
 # the sim's first step waits for every subscriber of the topics published from that step on
 # (the recorder's above all); /clock only exists on the lockstep clock
 - let: {name: clock_wait, value: "/clock=2,", if: $(var sim_time)}
@@ -66,9 +67,34 @@ launch:
     param:
     - {from: $(var config)/tracker.yaml}
 # compose:=false (`python -m visforce_bringup.demo --clock realtime --compose false`): one
-# process per node, each with its own SCHED_FIFO priority (sched_priority in config/).
+# process per node, each with its own SCHED_FIFO priority (sched_priority in config/); with
+# record_in_sim:=true the recorder is a component of the sim's process.
 - node:
-    unless: $(var compose)
+    if: $(and $(not $(var compose)) $(var record_in_sim))
+    pkg: visforce_runtime
+    exec: container
+    name: sim_station
+    output: screen
+    param:
+    - {from: $(var config)/sim.yaml}
+    - name: components
+      value:
+      - "visforce_cli::Recorder"
+      - "visforce_sim::SimNode"
+    - {name: use_intra_process_comms, value: $(var intra)}
+    - {name: recorder.all, value: true}
+    - {name: recorder.exclude_regex, value: "^/clock$"}
+    - {name: recorder.output, value: $(var bag)}
+    - {name: recorder.compression, value: lz4}
+    - {name: recorder.use_sim_time, value: $(var sim_time)}
+    - {name: sim.clock_mode, value: $(var clock)}
+    - {name: sim.max_duration_s, value: $(var duration)}
+    - {name: sim.seed, value: $(var seed)}
+    - {name: sim.lockstep.wait_for_subscribers, value: 2}
+    - {name: sim.lockstep.wait_for_image_subscribers, value: 2}
+    - {name: sim.lockstep.wait_for_topics, value: "$(var clock_wait)/sim/ground_truth=1,/jr3/wrench=2,/camera/camera_info=3,/tracker/features=3,/trajectory/desired=2,/controller/state=1,/joint_effort_cmd=2"}
+- node:
+    if: $(and $(not $(var compose)) $(not $(var record_in_sim)))
     pkg: visforce_cli
     exec: recorder
     name: recorder
@@ -100,7 +126,7 @@ launch:
     - {name: clock_mode, value: $(var clock)}
     - {name: theorem, value: $(var theorem)}
 - node:
-    unless: $(var compose)
+    if: $(and $(not $(var compose)) $(not $(var record_in_sim)))
     pkg: visforce_sim
     exec: sim
     name: sim

@@ -53,6 +53,8 @@ setup(
             "controller_bench = visforce_bringup.controller_bench:main",
             "servo_bench = visforce_bringup.servo_bench:main",
             "eih_bench = visforce_bringup.eih_bench:main",
+            "realtime_bench = visforce_bringup.realtime_bench:main",
+            "soak = visforce_bringup.soak:main",
         ],
         "visforce.reports": [
             "constrained_task = visforce_bringup.reports:constrained_task_report",

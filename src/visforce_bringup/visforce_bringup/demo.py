@@ -23,6 +23,33 @@ from pathlib import Path
 
 from visforce_bringup.launch_run import run_launch
 
+REALTIME = re.compile(r"\[sim\] realtime: (\{.*\})\s*$")
+WINDOW = re.compile(r"\[sim\] realtime window: (\{.*\})\s*$")
+#: the realtime figures of metrics.json, from the sim's ``[sim] realtime:`` line
+REALTIME_KEYS = (
+    "real_time_factor",
+    "resynchronisations",
+    "step_lateness_p50_ms",
+    "step_lateness_p99_ms",
+    "step_lateness_max_ms",
+    "late_answer_fraction",
+    "safe_torque_timeouts",
+    "skipped_frames_fraction",
+    "overruns",
+    "late_answers",
+    "answers_due",
+    "frames_captured",
+    "frames_skipped",
+    "frames_published",
+    "step_cpu_p50_ms",
+    "step_cpu_p99_ms",
+    "step_wall_p50_ms",
+    "step_wall_p99_ms",
+    "latest_wakes",
+    "direct_answer",
+    "publish_dropped",
+    "published",
+)
 LATENESS = re.compile(
     r"answer lateness over (\d+) states: p50 ([\d.]+) ms, p99 ([\d.]+) ms, "
     r"misses > 2 ms: (\d+)"
@@ -49,6 +76,14 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--theorem", type=int, choices=(1, 2), default=2)
     ap.add_argument("--duration", type=float, default=12.5)
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument(
+        "--monitor",
+        type=float,
+        default=0.0,
+        metavar="PERIOD_S",
+        help="sample every process's CPU, RSS and open fds this often (processes.json; "
+        "metrics.json gains process_cpu_ms_per_step); 0: off",
+    )
     args = ap.parse_args(sys.argv[1:] if argv is None else argv)
 
     from ament_index_python.packages import get_package_share_directory
@@ -73,21 +108,60 @@ def main(argv: list[str] | None = None) -> int:
         f"intra:={args.intra}",
     ]
     print(f"[demo] {args.clock} run of the paper's task (Theorem {args.theorem}) -> {run}")
+    monitor = None
+    marks: dict[str, float] = {}
+    windows: list[dict] = []
+
+    def on_start(pid: int) -> None:
+        nonlocal monitor
+        if args.monitor > 0:
+            from visforce_bringup.procmon import ProcessMonitor
+
+            monitor = ProcessMonitor(pid, args.monitor).start()
+
+    def on_line(line: str) -> None:
+        import time
+
+        if "t = 1.000 s" in line and "first" not in marks:
+            marks["first"] = time.monotonic()
+        m = WINDOW.search(line)
+        if m:
+            windows.append(json.loads(m.group(1)))
+            w = windows[-1]
+            print(
+                f"\n[demo] realtime window to step {w['step']}: lateness p50 {w['p50_ms']:.3f}"
+                f" p99 {w['p99_ms']:.3f} max {w['max_ms']:.3f} ms; late answers "
+                f"{w['late_answers']} of {w['answers_due']}; timeouts "
+                f"{w['safe_torque_timeouts']}",
+                flush=True,
+            )
+        if "max_duration_s reached" in line:
+            marks["last"] = time.monotonic()
+
     res = run_launch(
         share / "config/launch/paper_demo.launch.yaml",
         launch_args,
         run / "launch.log",
         args.duration,
+        on_line=on_line,
+        on_start=on_start,
+        timeout_s=max(120.0, 3.0 * args.duration + 60.0),
     )
+    if monitor is not None:
+        monitor.stop()
+        (run / "processes.json").write_text(json.dumps(monitor.table()) + "\n")
     if not res.done:
         print(f"[demo] the graph stopped before the end of the task; see {run / 'launch.log'}")
         return 1
     sim_wall, rtf, sim_cpu = res.sim_wall_s, res.real_time_factor, res.sim_cpu_ms_per_step
-    lateness = None
+    lateness = realtime = None
     for line in res.tail:
         m = LATENESS.search(line)
         if m:
             lateness = m
+        m = REALTIME.search(line)
+        if m:
+            realtime = json.loads(m.group(1))
     from visforce_bringup.reports import constrained_task
 
     extra = {
@@ -104,10 +178,27 @@ def main(argv: list[str] | None = None) -> int:
             controller_lateness_p99_ms=float(lateness.group(3)),
             controller_misses_over_2ms=int(lateness.group(4)),
         )
+    if realtime is not None:  # the loop's own figures (the wall clock's)
+        extra.update({k: realtime[k] for k in REALTIME_KEYS if k in realtime})
+        if windows:
+            extra["realtime_windows"] = windows
+    if monitor is not None and "first" in marks:
+        t1 = marks.get("last", marks["first"])
+        extra["process_cpu_ms_per_step"] = {
+            name: monitor.cpu_ms_per_s(name, marks["first"], t1) for name in monitor.series
+        }
+    from visforce_cli.bagio import read_metadata
+
+    meta = read_metadata(bag) or {}
+    info = meta.get("rosbag2_bagfile_information", meta)
+    extra["bag_message_counts"] = {
+        t["topic_metadata"]["name"]: t["message_count"]
+        for t in info.get("topics_with_message_count", [])
+    }
     metrics = constrained_task(bag, run, wall_time_s=sim_wall, **extra)
-    if rtf is not None:
+    if rtf is not None and realtime is None:  # lockstep: the sim's own figure
         metrics["real_time_factor"] = rtf
-        (run / "metrics.json").write_text(json.dumps(metrics, indent=2) + "\n")
+    (run / "metrics.json").write_text(json.dumps(metrics, indent=2) + "\n")
     latest = run.parent / "latest"
     if latest.is_symlink() or latest.exists():
         latest.unlink()
@@ -128,6 +219,7 @@ def main(argv: list[str] | None = None) -> int:
         "wall_time_s",
         "real_time_factor",
         "sim_process_cpu_ms_per_step",
+        *(k for k in REALTIME_KEYS[1:8] if args.clock == "realtime"),
     )
     for k in keys:
         print(f"[demo] {k:28s} {metrics.get(k)}")

@@ -44,8 +44,10 @@ def run_launch(
     label: str = "demo",
     timeout_s: float | None = None,
     on_line: Callable[[str], None] | None = None,
+    on_start: Callable[[int], None] | None = None,
 ) -> LaunchResult:
-    """Run the launch file with ``args`` (``name:=value``) until the sim is done."""
+    """Run the launch file with ``args`` (``name:=value``) until the sim is done.
+    ``on_start`` gets the launch process's pid (e.g. to monitor its processes)."""
     cmd = [sys.executable, "-m", "visforce_cli.cli", "launch", str(launch_file), *args]
     log = open(log_path, "w")  # noqa: SIM115 - closed below, after the stream ends
     proc = subprocess.Popen(
@@ -57,6 +59,8 @@ def run_launch(
         bufsize=1,
     )
     wall0 = time.monotonic()
+    if on_start is not None:
+        on_start(proc.pid)
     res = LaunchResult(False)
     try:
         for line in proc.stdout:
