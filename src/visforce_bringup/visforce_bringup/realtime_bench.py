@@ -130,7 +130,7 @@ def messages_per_step(m: dict, layout: str) -> float:
     its subscribers per process (none for the station's own topics when composed)."""
     counts = m.get("bag_message_counts", {})
     steps = max(int(m.get("answers_due", 0)) + 1, 1)
-    if layout == "composed":  # only the camera and the tracker cross processes
+    if layout.startswith("composed"):  # only the camera and the tracker cross processes
         topics = {"/camera/image_raw": 1, "/camera/camera_info": 1, "/tracker/features": 2}
     else:
         topics = {**SUBSCRIBERS, "/camera/image_raw": 2, "/camera/camera_info": 3}

@@ -7,7 +7,8 @@ Runs, each in a private ROS domain on loopback, with the camera on (640x480 at 3
    prints the real-time factor (sim time / wall time) the sim measured;
 2. realtime: the sim on the wall clock with the echo controller for ``--seconds``; prints the
    sim process's CPU share (utime + stime over wall time, % of one core) and the p50/p99/max
-   lateness of its 1 kHz steps and the count of steps later than 1 ms.
+   lateness of its 1 kHz steps and its resynchronisations (the sim's default parameters:
+   the normal scheduling policy, no CPU pinning).
 """
 
 from __future__ import annotations
