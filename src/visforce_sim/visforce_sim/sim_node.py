@@ -851,14 +851,15 @@ class SimNode(Node):
     def _on_drain(self, _msg: Any = None) -> None:
         self._wake_pending = False
         loop = self._rt_loop
-        # publish until shortly before the loop's next deadline; the rest goes at its next wake
+        # publish until shortly before the loop's next deadline (nothing, within the margin);
+        # the rest goes after the loop's next step, which wakes this thread again
         until = None
         if loop is not None and loop.alive:  # the first deadline not yet passed, less a margin
             now = time.monotonic_ns()
             ahead = loop.deadline_ns + NS_PER_STEP
             if ahead < now:
                 ahead += ((now - ahead) // NS_PER_STEP + 1) * NS_PER_STEP
-            until = ahead - DRAIN_MARGIN_NS if ahead - now > DRAIN_MARGIN_NS else None
+            until = ahead - DRAIN_MARGIN_NS
         self.handoff.drain(until_ns=until)
 
     def _loop_error(self, exc: BaseException) -> None:
