@@ -345,8 +345,8 @@ CONTAINER = "install/visforce_runtime/lib/visforce_runtime/container"
 def test_a_composed_realtime_station_stays_closed_loop_through_process_stalls(ros, root) -> None:
     """Sim and controller in one container on the wall clock; the whole process is stopped
     for 40 ms, six times. After each stall the late steps must still be answered one by one
-    (the sim serves what has arrived before it steps), not run open on the held command into
-    the 5 ms watchdog."""
+    (the controller answers the sim's loop directly, in its thread), not run open on the held
+    command into the 5 ms watchdog."""
     args = [str(root / CONTAINER), "--ros-args", "-r", "__node:=box"]
     args += ["-p", "components:=['visforce_sim::EchoController', 'visforce_sim::SimNode']"]
     for p in ("use_intra_process_comms:=true", "sim.clock_mode:=realtime",
@@ -369,6 +369,7 @@ def test_a_composed_realtime_station_stays_closed_loop_through_process_stalls(ro
     out = "".join(lines)
     late = re.search(r"realtime step lateness over \d+ steps: .* max ([\d.]+) ms", out)
     assert late and float(late.group(1)) >= 30.0, out[-3000:]  # the stalls happened
+    assert '"direct_answer": true' in out, out[-3000:]  # the loop called the controller
     assert "timeout: no valid command" not in out, out[-3000:]
 
 
