@@ -2,7 +2,7 @@
 
     python -m visforce_bringup.demo [--clock lockstep|realtime] [--out runs] [--theorem 2]
                                     [--duration 12.5] [--seed 0] [--compose auto|true|false]
-                                    [--intra true|false]
+                                    [--intra true|false] [--params FILE]
 
 Runs ``config/launch/paper_demo.launch.yaml`` with ``visforce launch`` (sim, tracker,
 designer, controller, recorder; with ``--compose`` true, the default on both clocks, the four
@@ -10,6 +10,11 @@ designer, controller, recorder; with ``--compose`` true, the default on both clo
 ``--duration`` of sim time, then writes ``runs/<stamp>/``: ``bag/`` (rosbag2, MCAP), the
 paper's figures and ``metrics.json``; ``runs/latest`` points to it. The nodes' output goes to
 ``runs/<stamp>/launch.log``.
+
+``--params FILE`` (a ROS 2 parameter file of node sections, e.g. one draw of a Monte Carlo
+sweep: ``sim: {ros__parameters: {payload_kg: 0.3}}``) is merged over the installed config
+(:func:`visforce_bringup.params_overlay.overlay_config`) into ``runs/<stamp>/config/``, which
+the launch gets as ``config:=``; FILE is kept as ``runs/<stamp>/params.yaml``.
 """
 
 from __future__ import annotations
@@ -84,6 +89,14 @@ def main(argv: list[str] | None = None) -> int:
         help="sample every process's CPU, RSS and open fds this often (processes.json; "
         "metrics.json gains process_cpu_ms_per_step); 0: off",
     )
+    ap.add_argument(
+        "--params",
+        type=Path,
+        default=None,
+        metavar="FILE",
+        help="a ROS 2 parameter file merged over the installed config (e.g. one draw of a "
+        "sweep); the merged files go to <run>/config",
+    )
     args = ap.parse_args(sys.argv[1:] if argv is None else argv)
 
     from ament_index_python.packages import get_package_share_directory
@@ -91,6 +104,14 @@ def main(argv: list[str] | None = None) -> int:
     share = Path(get_package_share_directory("visforce_bringup"))
     stamp = dt.datetime.now().strftime("%Y%m%d-%H%M%S")
     run = Path(args.out).resolve() / stamp
+    config_arg: list[str] = []
+    if args.params is not None:
+        from visforce_bringup.params_overlay import prepare_run_config
+
+        try:
+            config_arg = prepare_run_config(share / "config", args.params, run, "demo")
+        except (ValueError, OSError) as exc:
+            ap.error(f"--params: {exc}")
     run.mkdir(parents=True, exist_ok=True)
     bag = run / "bag"
     # auto: composed on both clocks. On the wall clock a process per node keeps the sim's
@@ -106,6 +127,7 @@ def main(argv: list[str] | None = None) -> int:
         f"seed:={args.seed}",
         f"compose:={compose}",
         f"intra:={args.intra}",
+        *config_arg,
     ]
     print(f"[demo] {args.clock} run of the paper's task (Theorem {args.theorem}) -> {run}")
     monitor = None

@@ -2,7 +2,7 @@
 figures and metrics.
 
     python -m visforce_bringup.sipvs_demo [--out runs] [--duration 20]
-        [--tasks simulation,experiment] [--methods ibvs,pbvs,vs25d,sipvs]
+        [--tasks simulation,experiment] [--methods ibvs,pbvs,vs25d,sipvs] [--params FILE]
 
 Runs ``config/launch/sipvs_demo.launch.yaml`` (sim, point tracker, servo, arm, recorder; the
 lockstep clock) with ``visforce launch``: first once at the goal pose to teach the goal (the
@@ -17,6 +17,12 @@ TX90 did, and holds that joint while servoing on with the others on the simulati
 ``<task>/<method>/bag`` and ``launch.log``, the figures of
 :mod:`visforce_bringup.sipvs_report` and ``metrics.json`` as ``{task: {method: {...}}}``
 (definitions in :mod:`visforce_bringup.servo_metrics`); ``runs/latest-sipvs`` points to it.
+
+``--params FILE`` (a ROS 2 parameter file of node sections, e.g. one draw of a sweep:
+``/eih/servo: {ros__parameters: {d_star: 0.5}}``) is merged over the installed config
+(:func:`visforce_bringup.params_overlay.overlay_config`) into ``runs/<stamp>-sipvs/config/``,
+which every launch (the teaching one too) gets as ``config:=``; FILE is kept as
+``runs/<stamp>-sipvs/params.yaml``.
 """
 
 from __future__ import annotations
@@ -76,6 +82,14 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--duration", type=float, default=20.0, help="sim time per run [s]")
     ap.add_argument("--tasks", default=",".join(TASKS))
     ap.add_argument("--methods", default=",".join(METHODS))
+    ap.add_argument(
+        "--params",
+        type=Path,
+        default=None,
+        metavar="FILE",
+        help="a ROS 2 parameter file merged over the installed config (e.g. one draw of a "
+        "sweep); the merged files go to <run>/config",
+    )
     args = ap.parse_args(sys.argv[1:] if argv is None else argv)
     tasks = [t for t in args.tasks.split(",") if t]
     methods = [m for m in args.methods.split(",") if m]
@@ -92,6 +106,14 @@ def main(argv: list[str] | None = None) -> int:
     launch = share / "config/launch/sipvs_demo.launch.yaml"
     stamp = dt.datetime.now().strftime("%Y%m%d-%H%M%S")
     run = Path(args.out).resolve() / f"{stamp}-sipvs"
+    config_arg: list[str] = []
+    if args.params is not None:
+        from visforce_bringup.params_overlay import prepare_run_config
+
+        try:
+            config_arg = prepare_run_config(share / "config", args.params, run, "demo-sipvs")
+        except (ValueError, OSError) as exc:
+            ap.error(f"--params: {exc}")
     run.mkdir(parents=True, exist_ok=True)
     goal = run / "goal.yaml"
     print(f"[demo-sipvs] teaching the goal at the goal pose -> {goal}")
@@ -103,6 +125,7 @@ def main(argv: list[str] | None = None) -> int:
             "pose_error:=[0.0, 0.0, 0.0, 0.0, 0.0, 0.0]",
             f"save_goal:={goal}",
             "duration:=0.2",
+            *config_arg,
         ],
         run / "teach.log",
         0.2,
@@ -136,6 +159,7 @@ def main(argv: list[str] | None = None) -> int:
                     f"goal:={goal}",
                     f"pose_error:=[{e}]",
                     f"duration:={args.duration}",
+                    *config_arg,
                 ],
                 d / "launch.log",
                 args.duration,
