@@ -46,6 +46,9 @@ class EpisodeConfig:
     payload_kg: float = 0.0  # an unmodelled point mass at the tip (the plant only)
     controller: ControllerConfig = field(default_factory=ControllerConfig)
     baseline: bool = False  # non-adaptive PD image position + PI force (visforce_bringup.baseline)
+    # more StationConfig keys for the plant, dotted (``{"lugre.Fc": [0.3, 0.1]}``), over the
+    # ones above (a sweep's ``sim.*`` draws)
+    station: dict = field(default_factory=dict)
 
 
 def default_task_file() -> Path:
@@ -73,6 +76,7 @@ def run_episode(ec: EpisodeConfig, progress=None) -> tuple[dict, dict]:
                 "lugre.enabled": ec.lugre,
                 "jr3.noise_enabled": ec.jr3_noise,
                 "payload_kg": ec.payload_kg,
+                **ec.station,
             }
         ),
         seed=ec.seed,

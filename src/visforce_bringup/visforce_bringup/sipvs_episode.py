@@ -39,6 +39,10 @@ class EihEpisodeConfig:
     limit_tolerance_rad: float = 1e-3
     record_every: int = 10  # ground truth kept every N steps (the metrics' resolution)
     station: dict = field(default_factory=dict)  # EyeInHandConfig overrides
+    # what a sweep draws besides the station (0: off, the graph's behaviour)
+    pixel_noise_px: float = 0.0  # Gaussian noise added to every tracked point [px]
+    focal_error: float = 0.0  # the servo's calibration: focal lengths off by this fraction
+    seed: int = 0  # the pixel noise's seed
 
 
 def _capture(k: int, rate: float, dt: float) -> bool:
@@ -70,7 +74,12 @@ def run_episode(ec: EihEpisodeConfig, progress=None) -> tuple[dict, dict]:
 def _run(ec: EihEpisodeConfig, station: Any, tracker: Any, progress) -> tuple[dict, dict]:
     dt = station.cfg.dt
     ids_goal, px_goal_tracked = teach_goal(station, tracker)
-    session = ServoSession(ec.servo, station.camera.K)
+    K = np.array(station.camera.K, float)
+    if ec.focal_error != 0.0:  # a calibration error: the servo's fx, fy, not the camera's
+        K[0, 0] *= 1.0 + ec.focal_error
+        K[1, 1] *= 1.0 + ec.focal_error
+    session = ServoSession(ec.servo, K if ec.focal_error != 0.0 else station.camera.K)
+    noise = np.random.default_rng(ec.seed + 1000) if ec.pixel_noise_px > 0.0 else None
     session.set_goal(ids_goal, px_goal_tracked)
     pm, _ = station.pinocchio()
     mcfg = ec.mapper
@@ -119,7 +128,10 @@ def _run(ec: EihEpisodeConfig, station: Any, tracker: Any, progress) -> tuple[di
             tr = tracker.track(img)
             ok = tr.point_status == 0 if tr.point_status.size else np.zeros(0, bool)
             c0 = time.perf_counter()
-            out = session.step(kc * dt, list(tr.ids), tr.uv.reshape(-1, 2), ok, z, depths)
+            uv = tr.uv.reshape(-1, 2)
+            if noise is not None:
+                uv = uv + noise.normal(0.0, ec.pixel_noise_px, uv.shape)
+            out = session.step(kc * dt, list(tr.ids), uv, ok, z, depths)
             cost["servo"].append(time.perf_counter() - c0)
             cost["track"].append(tr.processing_time_s)
             frames["ft"].append(kc * dt)
