@@ -1,7 +1,12 @@
 # visforce: two commands on a fresh machine.
 #   make demo   bootstrap if needed, then run the paper-1 task in lockstep and write runs/<stamp>/
+#               [CLOCK=realtime] [SEED=N: the sim's noise seed, 0] [SWEEP=FILE: a ROS 2 parameter
+#               file merged over config/ for this run, e.g. one draw of a sweep (--params)]
 #   make demo-sipvs  the paper-2 (SIPVS) graph: four laws on both tasks -> runs/<stamp>-sipvs/
+#               [SWEEP=FILE] [TASKS=simulation,experiment] [METHODS=ibvs,pbvs,vs25d,sipvs]
 #   make test   bootstrap if needed, then run the unit, node and integration tests
+#   make sweep  a 100-draw Monte Carlo of paper 1 on a local Dask cluster -> runs/sweeps/paper1_mc/
+#               [SPEC=config/sweeps/FILE.yaml] [WORKERS=N: the cores] [ADDRESS=tcp://host:8786]
 SHELL := /bin/bash
 .DEFAULT_GOAL := help
 ENV := source scripts/env.sh &&
@@ -11,7 +16,7 @@ JOBS ?= 2
 .PHONY: help bootstrap build test test-unit lint format clean distclean
 
 help:
-	@echo "make demo [CLOCK=realtime] | make demo-sipvs | make test | make compare | make reproduce-sipvs | make bench | make soak | make lint"
+	@echo "make demo [CLOCK=realtime] | make demo-sipvs | make test | make compare | make reproduce-sipvs | make bench | make soak | make sweep | make sweep-bench | make lint"
 
 bootstrap:
 	@scripts/bootstrap.sh
@@ -46,10 +51,14 @@ distclean: clean
 	rm -rf .venv
 
 CLOCK ?= lockstep
+SEED ?= 0
+SWEEP ?=
+TASKS ?=
+METHODS ?=
 .PHONY: demo compare reproduce-sipvs bench
 
 demo: bootstrap
-	@$(ENV) python -m visforce_bringup.demo --clock $(CLOCK)
+	@$(ENV) python -m visforce_bringup.demo --clock $(CLOCK) --seed $(SEED)$(if $(SWEEP), --params $(SWEEP))
 
 compare: bootstrap
 	@$(ENV) python -m visforce_bringup.compare --out runs/compare
@@ -64,6 +73,19 @@ bench: bootstrap
 	  && visforce run visforce_runtime ipc_bench && visforce run visforce_sim contact_check \
 	  && visforce run visforce_bringup realtime_bench --out runs/rtbench
 
+# Monte Carlo / grid sweeps of the in-process episodes on Dask (visforce_bringup.sweep); a
+# sweep that stops resumes from its table when started again
+SPEC ?= config/sweeps/paper1_mc.yaml
+WORKERS ?=
+ADDRESS ?=
+.PHONY: sweep sweep-bench
+sweep: bootstrap
+	@$(ENV) visforce sweep $(SPEC) --out runs/sweeps/$(basename $(notdir $(SPEC)))$(if $(WORKERS), --workers $(WORKERS))$(if $(ADDRESS), --address $(ADDRESS))
+
+# the engine's cost per task and the speed-up of 40 draws on 1 and 2 workers against serial
+sweep-bench: bootstrap
+	@$(ENV) visforce run visforce_bringup sweep_bench --out runs/sweep_bench
+
 # 10 minutes of the composed realtime graph with the recorder on (not part of `make test`)
 .PHONY: soak
 soak: bootstrap
@@ -71,4 +93,4 @@ soak: bootstrap
 
 .PHONY: demo-sipvs
 demo-sipvs: bootstrap
-	@$(ENV) python -m visforce_bringup.sipvs_demo --out runs
+	@$(ENV) python -m visforce_bringup.sipvs_demo --out runs$(if $(SWEEP), --params $(SWEEP))$(if $(TASKS), --tasks $(TASKS))$(if $(METHODS), --methods $(METHODS))

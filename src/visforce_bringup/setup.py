@@ -55,6 +55,8 @@ setup(
             "eih_bench = visforce_bringup.eih_bench:main",
             "realtime_bench = visforce_bringup.realtime_bench:main",
             "soak = visforce_bringup.soak:main",
+            "sweep = visforce_bringup.sweep:main",
+            "sweep_bench = visforce_bringup.sweep_bench:main",
         ],
         "visforce.reports": [
             "constrained_task = visforce_bringup.reports:constrained_task_report",

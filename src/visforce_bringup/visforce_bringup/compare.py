@@ -6,7 +6,8 @@
 Every row runs the paper's task (config/tasks/paper_constrained.yaml) with LuGre friction and
 JR3 noise in the plant, scored by :mod:`visforce_bringup.metrics` (the definitions `make demo`
 uses), once with the config's own estimate (the signs `make demo` uses, noise seed 0) and over
-``--draws`` random draws: each of l1, l2, alpha_s, h, theta, beta_s off by the row's error
+``--draws`` random draws (at most 20, listed in ``config/sweeps/compare.yaml``, which
+``visforce sweep`` runs too): each of l1, l2, alpha_s, h, theta, beta_s off by the row's error
 with random signs, each draw with its own noise seed, the same draws for every row. The
 touchdown is a stick-slip event whose force varies from draw to draw, so rows are compared
 over the draws (median, worst, and how many meet every target), never on one run. Rows:
@@ -79,6 +80,20 @@ def config_from_yaml(path: Path) -> ControllerConfig:
     ``ControllerConfig.from_params``, the conversion the node applies to its declared values
     (the node's own keys, clock_mode ..., are not the core's)."""
     return ControllerConfig.from_params(read_params_file(path, "controller"), strict=False)
+
+
+def compare_draws(n: int, spec: str | Path | None = None) -> tuple[list[tuple], list[int]]:
+    """The first ``n`` of the draws every row runs: the estimate's error signs and noise seed of
+    each, from the sweep spec ``config/sweeps/compare.yaml`` (``visforce sweep`` runs the same
+    draws)."""
+    from visforce_bringup.sweep_spec import SweepSpec
+
+    path = Path(spec) if spec else default_task_file().parents[1] / "sweeps" / "compare.yaml"
+    s = SweepSpec.load(path)
+    if not 0 <= n <= len(s.cases):
+        raise SystemExit(f"compare: --draws {n}: {path} has {len(s.cases)} draws")
+    draws = [tuple(float(x) for x in p["controller.estimate_signs"]) for _, p in s.cases[:n]]
+    return draws, [seed for seed, _ in s.cases[:n]]
 
 
 def meets_targets(m: dict) -> bool:
@@ -211,8 +226,7 @@ def main(argv: list[str] | None = None) -> int:
          {"min_contact_force_N": f0, "contact_force_per_px_s": k})  # fmt: skip
         for f0, k in args.floors
     ]
-    rng = np.random.default_rng(2024)
-    draws = [tuple(float(s) for s in rng.choice([-1.0, 1.0], 6)) for _ in range(args.draws)]
+    draws, seeds = compare_draws(args.draws)
 
     def episode(kw: dict, signs: tuple | None, seed: int) -> EpisodeConfig:
         ctrl = {k: v for k, v in kw.items() if k in ControllerConfig.__dataclass_fields__}
@@ -228,7 +242,9 @@ def main(argv: list[str] | None = None) -> int:
     theta_rows = {"Theorem 2 (config)", "30 % error, adaptive", "0.5 kg payload, adaptive"}
     for v, (name, kw) in enumerate(variants):
         jobs.append(((v, 0), episode(kw, None, 0), name in theta_rows))
-        jobs += [((v, j + 1), episode(kw, signs, j + 1), False) for j, signs in enumerate(draws)]
+        jobs += [
+            ((v, j + 1), episode(kw, signs, seeds[j]), False) for j, signs in enumerate(draws)
+        ]
     n = len(jobs)
     t0 = time.monotonic()
     results: dict[tuple[int, int], dict] = {}
@@ -246,7 +262,7 @@ def main(argv: list[str] | None = None) -> int:
     out.mkdir(parents=True, exist_ok=True)
     for j, signs in enumerate(draws):
         for v in range(len(variants)):
-            results[(v, j + 1)]["signs"], results[(v, j + 1)]["seed"] = signs, j + 1
+            results[(v, j + 1)]["signs"], results[(v, j + 1)]["seed"] = signs, seeds[j]
     nominal = [(name, results[(v, 0)]) for v, (name, _) in enumerate(variants)]
     err = 100 * tuned.estimate_error
     lines = [
@@ -260,7 +276,7 @@ def main(argv: list[str] | None = None) -> int:
             (name, _summary([results[(v, j + 1)] for j in range(len(draws))]))
             for v, (name, _) in enumerate(variants)
         ]
-        main_draws = [(f"draw {j + 1} (seed {j + 1}), signs {draws[j]}", results[(0, j + 1)])
+        main_draws = [(f"draw {j + 1} (seed {seeds[j]}), signs {draws[j]}", results[(0, j + 1)])
                       for j in range(len(draws))]  # fmt: skip
         worst = []
         for key, label, f in SUMMARY_COLUMNS:

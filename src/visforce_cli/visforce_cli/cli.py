@@ -9,6 +9,7 @@ from them, with the same behaviour and file formats:
     visforce param list | get | set | dump NODE ...
     visforce bag record | play | info
     visforce report BAG ...
+    visforce sweep SPEC.yaml ...   (= visforce run visforce_bringup sweep ...)
 
 Each sub-command lives in its own module exposing ``main(argv) -> int``; the module is
 imported only when needed so that ``visforce run`` starts fast.
@@ -30,6 +31,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "param": ("visforce_cli.param", "list, get, set and dump node parameters"),
     "bag": ("visforce_cli.bag", "record, play and inspect rosbag2 MCAP bags"),
     "report": ("visforce_cli.report", "plot bag fields and write named reports"),
+    "sweep": ("visforce_cli.sweep", "Monte Carlo, grid and Optuna sweeps of the experiments"),
 }
 
 
