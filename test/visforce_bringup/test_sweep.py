@@ -201,3 +201,15 @@ def test_a_worker_that_dies_is_a_failed_row_and_the_others_finish(tmp_path):
     assert rows["d0001"]["seed"] == spec.draw(1).seed and rows["d0001"]["traceback"]
     errors = {k: r.get("error") for k, r in rows.items()}
     assert all(rows[k]["status"] == "ok" for k in ("d0000", "d0002", "d0003")), errors
+
+
+def test_visforce_sweep_is_the_bringup_runner():
+    """`visforce sweep` runs visforce_bringup's executable through the ament index."""
+    import subprocess
+
+    out = subprocess.run(
+        ["visforce", "sweep", "--help"], capture_output=True, text=True, timeout=60, check=False
+    )
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.startswith("usage: visforce sweep [-h] [--draws DRAWS]")
+    assert "--address" in out.stdout and "DASK_SCHEDULER_ADDRESS" in out.stdout

@@ -157,3 +157,27 @@ def test_a_compare_spec_case_is_compares_own_episode():
         row = run_case("constrained", Case(case.case_id, j, case.seed, short))
         m, _ = run_episode(replace(theirs, duration_s=1.0))
         assert same_metrics(row, {"status": "ok", "metrics": m})
+
+
+def test_a_plant_that_mujoco_resets_is_a_failed_row(monkeypatch, tmp_path):
+    """MuJoCo resets a state it finds non-finite (the arm jumps back, no NaN is left to see):
+    the station reports it, and the row fails naming it."""
+    import mujoco
+
+    monkeypatch.chdir(tmp_path)  # MuJoCo writes its warnings to ./MUJOCO_LOG.TXT
+
+    from visforce_sim.station import Station
+
+    real_step = Station.step
+
+    def poisoned(self, tau):
+        if getattr(self, "_k", 0) == 50:
+            self.data.qvel[:] = np.nan  # what a diverging integration leaves
+        self._k = getattr(self, "_k", 0) + 1
+        real_step(self, tau)
+
+    monkeypatch.setattr(Station, "step", poisoned)
+    row = run_case("constrained", _case({"episode.duration_s": 0.2}))
+    assert row["status"] == "failed"
+    assert row["error"].startswith("the plant went non-finite and MuJoCo reset it (mjWARN_BAD")
+    assert mujoco.mjtWarning.mjWARN_BADQVEL.name in row["error"] or "BADQACC" in row["error"]

@@ -396,7 +396,8 @@ def test_command_messages_and_codes(capsys: pytest.CaptureFixture[str]) -> None:
     err = capsys.readouterr().err
     assert err == (
         "usage: visforce [-h] COMMAND ...\n"
-        "visforce: unknown command 'nope'; choose from run, launch, topic, param, bag, report\n"
+        "visforce: unknown command 'nope'; choose from run, launch, topic, param, bag, report, "
+        "sweep\n"
     )
 
 

@@ -181,5 +181,6 @@ def run_episode(ec: EpisodeConfig, progress=None) -> tuple[dict, dict]:
             progress(k, n)
     wall = time.perf_counter() - wall0
     series = {k: np.asarray(v) for k, v in log.items()}
+    series["plant_instabilities"] = station.instabilities()  # MuJoCo's resets, if any
     metrics = constrained_metrics(series, wall_time_s=wall)
     return metrics, series

@@ -103,7 +103,14 @@ class DaskEngine:
             # the workers' statistical profiler samples the running episode every 10 ms for a
             # dashboard this cluster does not serve: off (episodes 1.41-1.61 s against
             # 1.68-2.46 s with it, 8 draws on one worker, docs/PERFORMANCE.md)
-            dask.config.set({"distributed.worker.profile.enabled": False})
+            # and each worker holds only the case it runs (saturation 1.0 on one thread): a
+            # case queued behind one that kills its worker would die with it, blamed, 4 times
+            dask.config.set(
+                {
+                    "distributed.worker.profile.enabled": False,
+                    "distributed.scheduler.worker-saturation": 1.0,
+                }
+            )
             self.cluster = LocalCluster(
                 n_workers=workers,
                 threads_per_worker=1,

@@ -179,7 +179,12 @@ def run_case(task: str, case: Case) -> dict[str, Any]:
 
 
 def _non_finite(series: Mapping[str, Any], keys: tuple[str, ...]) -> str:
-    """'' if every plant signal is finite, else which one and when."""
+    """'' if every plant signal is finite and MuJoCo never reset the plant, else which one and
+    when (or what MuJoCo reported)."""
+    resets = series.get("plant_instabilities") or {}
+    if resets:
+        what = ", ".join(f"{k} x{v}" for k, v in resets.items())
+        return f"the plant went non-finite and MuJoCo reset it ({what})"
     t = np.asarray(series.get("t", []), float)
     for k in keys:
         if k not in series:

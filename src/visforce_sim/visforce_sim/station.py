@@ -709,6 +709,20 @@ class Station:
         R_ws = self.data.site_xmat[self._jr3_site].reshape(3, 3)
         return self.R_wb.T @ R_ws
 
+    def instabilities(self) -> dict[str, int]:
+        """How often MuJoCo found this plant's state non-finite or unbounded (bad qpos, qvel
+        or qacc) and reset it, since the model was made: {warning name: count}, empty when
+        never. A reset is silent in the state (the arm jumps back), so a run that reports
+        one did not simulate its whole task."""
+        warn = self.data.warning
+        out = {}
+        for w in (mujoco.mjtWarning.mjWARN_BADQPOS, mujoco.mjtWarning.mjWARN_BADQVEL,
+                  mujoco.mjtWarning.mjWARN_BADQACC):  # fmt: skip
+            n = int(warn[int(w)].number)
+            if n:
+                out[w.name] = n
+        return out
+
     def render_qpos(self) -> np.ndarray:
         """Copy of qpos, for a :class:`CameraRenderer` in another thread."""
         return self.data.qpos.copy()
