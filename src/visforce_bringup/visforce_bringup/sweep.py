@@ -37,7 +37,9 @@ import json
 import logging
 import math
 import os
+import signal
 import sys
+import threading
 import time
 from collections.abc import Callable, Iterable, Iterator
 from pathlib import Path
@@ -111,15 +113,15 @@ class DaskEngine:
                     "distributed.scheduler.worker-saturation": 1.0,
                 }
             )
-            self.cluster = LocalCluster(
-                n_workers=workers,
-                threads_per_worker=1,
-                processes=True,
-                host="127.0.0.1",
-                dashboard_address="127.0.0.1:0",  # no fixed port: sweeps side by side
-                silence_logs=logging.ERROR,
-                memory_limit=0,
-            )
+            # the worker processes start with SIGINT ignored (inherited through exec), so a
+            # Ctrl-C reaches this process alone, which stops them in order
+            main = threading.current_thread() is threading.main_thread()
+            old_int = signal.signal(signal.SIGINT, signal.SIG_IGN) if main else None
+            try:
+                self.cluster = self._local(LocalCluster, workers)
+            finally:
+                if main:
+                    signal.signal(signal.SIGINT, old_int)
             self.client = Client(self.cluster)
             self.description = f"Dask LocalCluster, {workers} worker processes on 127.0.0.1"
         info = self.client.scheduler_info()
@@ -128,6 +130,18 @@ class DaskEngine:
 
         self._ac = as_completed([], with_results=False)
         self._cases: dict[str, Case] = {}
+
+    @staticmethod
+    def _local(cls: Any, workers: int) -> Any:
+        return cls(
+            n_workers=workers,
+            threads_per_worker=1,
+            processes=True,
+            host="127.0.0.1",
+            dashboard_address="127.0.0.1:0",  # no fixed port: sweeps side by side
+            silence_logs=logging.ERROR,
+            memory_limit=0,
+        )
 
     def submit(self, case: Case) -> None:
         fut = self.client.submit(self.fn, self.task, case, pure=False)
