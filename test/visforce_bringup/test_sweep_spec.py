@@ -198,3 +198,20 @@ def test_the_pareto_front():
     pts = [(1.0, 5.0), (2.0, 2.0), (3.0, 3.0), (5.0, 1.0), (2.0, 2.0), (math.inf, 0.5)]
     assert pareto_front(pts) == [0, 1, 3, 4, 5]
     assert pareto_front([(1.0, 1.0), (1.0, 2.0)]) == [0]
+
+
+def test_the_report_puts_a_grids_points_side_by_side(tmp_path):
+    from visforce_bringup.sweep_report import write_report
+
+    s = SweepSpec.from_yaml(BASE + "  grid:\n    controller.alpha: [3.0, 5.0]\n")
+    rows = []
+    for c in s.monte_carlo(2):
+        good = c.grid_point == 1
+        rows.append({"case_id": c.case_id, "seed": c.seed, "grid_point": c.grid_point,
+                     "status": "ok", "touchdown_peak_force_N": 1.0, "separations": 0,
+                     "contact_lost_steps": 0, "force_rms_error_N": 0.1 if good else 0.2 + c.draw,
+                     "image_rms_error_px": 0.5, "torque_saturated_fraction": 0.0})  # fmt: skip
+    text = write_report(s, rows, tmp_path).read_text()
+    assert "| 0 | 3.0 | 2 | 1 / 1 | 0 / 0 | 0 / 0 | 0.7 / 1.2 | 0.5 / 0.5 | 0 / 0 | 0 |" in text
+    assert "| 1 | 5.0 | 2 | 1 / 1 | 0 / 0 | 0 / 0 | 0.1 / 0.1 | 0.5 / 0.5 | 0 / 0 | 2 |" in text
+    assert "2 of 4 runs meet every target." in text

@@ -240,13 +240,22 @@ def write_report(spec: SweepSpec, rows: list[dict], out: Path, study_db: Path | 
             lines.append(f"| {r['case_id']} | {int(r['seed'])} | {err} |")
         lines += ["", "Each one's traceback is in the table's `traceback` column.", ""]
     if spec.grid:
-        lines += ["## The grid", ""]
-        head = "| point | " + " | ".join(spec.grid) + " | runs | meet every target |"
-        lines += [head, "|---" * (len(spec.grid) + 3) + "|"]
+        tg = [t for t in targets(task) if t[2] == "max"]
+        lines += ["## The grid", "", "Each point over the same draws; median / worst of each "
+                  "metric, and how many runs meet every target.", ""]  # fmt: skip
+        head = ("| point | " + " | ".join(spec.grid) + " | runs | "
+                + " | ".join(f"`{k}`" for k, _, _ in tg) + " | meet every target |")  # fmt: skip
+        lines += [head, "|---" * (len(spec.grid) + len(tg) + 3) + "|"]
         for g, point in enumerate(spec.grid_points()):
             gr = [r for r in rows if r.get("grid_point") is not None and int(r["grid_point"]) == g]
             vals = " | ".join(json.dumps(point[k]) for k in spec.grid)
-            lines.append(f"| {g} | {vals} | {len(gr)} | {sum(meets(r, task) for r in gr)} |")
+            stats = {s["metric"]: s for s in summary(gr, task)}
+            cells = " | ".join(
+                f"{_fmt(stats[k]['median'])} / {_fmt(stats[k]['worst'])}" for k, _, _ in tg
+            )
+            lines.append(
+                f"| {g} | {vals} | {len(gr)} | {cells} | {sum(meets(r, task) for r in gr)} |"
+            )
         lines.append("")
     if study_db is not None and study_db.is_file() and spec.study is not None:
         st = spec.study
