@@ -215,3 +215,21 @@ def test_the_report_puts_a_grids_points_side_by_side(tmp_path):
     assert "| 0 | 3.0 | 2 | 1 / 1 | 0 / 0 | 0 / 0 | 0.7 / 1.2 | 0.5 / 0.5 | 0 / 0 | 0 |" in text
     assert "| 1 | 5.0 | 2 | 1 / 1 | 0 / 0 | 0 / 0 | 0.1 / 0.1 | 0.5 / 0.5 | 0 / 0 | 2 |" in text
     assert "2 of 4 runs meet every target." in text
+
+
+def test_the_report_counts_the_targets_across_each_parameters_range(tmp_path):
+    from visforce_bringup.sweep_report import write_report
+
+    s = SweepSpec.from_yaml(BASE)
+    rows = []
+    for i, w in enumerate((135.7, 135.8, 136.0, 136.2, 136.3)):
+        rows.append({"case_id": f"d{i:04d}", "seed": i + 1, "status": "ok", "p:sim.wall_v_px": w,
+                     "p:sim.jr3.force_noise_std": 0.02, "touchdown_peak_force_N": 1.0,
+                     "separations": 0, "contact_lost_steps": 0, "image_rms_error_px": 0.5,
+                     "force_rms_error_N": 0.1 if w < 136.1 else 0.4,
+                     "torque_saturated_fraction": 0.0})  # fmt: skip
+    text = write_report(s, rows, tmp_path).read_text()
+    assert "| `sim.wall_v_px` | 135.7 – 135.9 | 2 | 2 | 2 | 2 | 2 | 2 | 2 | 2 |" in text
+    assert "| `sim.wall_v_px` | 135.9 – 136.1 | 1 | 1 | 1 | 1 | 1 | 1 | 1 | 1 |" in text
+    assert "| `sim.wall_v_px` | 136.1 – 136.3 | 2 | 2 | 2 | 2 | 0 | 2 | 2 | 0 |" in text
+    assert "sim.jr3.force_noise_std`" not in text  # a constant is no range

@@ -16,22 +16,18 @@ from typing import Any
 
 import numpy as np
 
+from visforce_bringup.compare import TARGETS as COMPARE_TARGETS
+from visforce_bringup.servo_metrics import TARGETS as SERVO_LIMITS
 from visforce_bringup.sweep_spec import SweepSpec
 
-# (metric, target, sense): a run meets it when value <= target ("max") or value is true ("true")
-CONSTRAINED_TARGETS = (
-    ("touchdown_peak_force_N", 2.5, "max"),
-    ("separations", 0, "max"),
-    ("contact_lost_steps", 0, "max"),
-    ("force_rms_error_N", 0.15, "max"),
-    ("image_rms_error_px", 1.0, "max"),
-    ("torque_saturated_fraction", 0.0, "max"),
-)
+# (metric, target, sense): a run meets it when value <= target ("max") or value is true
+# ("true"); the targets of make compare (paper 1) and of servo_metrics (paper 2)
+CONSTRAINED_TARGETS = tuple((key, value, "max") for key, value in COMPARE_TARGETS.items())
 SERVO_TARGETS = (
     ("converged", True, "true"),
-    ("final_image_rms_px", 0.5, "max"),
-    ("final_position_error_mm", 1.0, "max"),
-    ("final_rotation_error_deg", 0.1, "max"),
+    ("final_image_rms_px", SERVO_LIMITS["image_rms_px"], "max"),
+    ("final_position_error_mm", SERVO_LIMITS["position_mm"], "max"),
+    ("final_rotation_error_deg", SERVO_LIMITS["rotation_deg"], "max"),
 )
 
 
@@ -196,6 +192,45 @@ def pareto_figure(
     return front
 
 
+def _by_parameter(rows: list[dict], task: str, bins: int = 3) -> list[str]:
+    """Per drawn scalar parameter, its range cut in ``bins`` equal widths: how many runs fall
+    in each, how many of them meet each target, and the median touchdown (paper 1) or final
+    image error (paper 2): which uncertainty the targets are sensitive to."""
+    names = [k for k in rows[0] if k.startswith("p:")] if rows else []
+    tg = targets(task)
+    cols = " | ".join(f"`{k}` within" for k, _, _ in tg)
+    head = f"| parameter | range | runs | {cols} | meet every target |"
+    out = ["## The targets across each parameter's range", "",
+           "Each drawn parameter's range in three equal parts; every run counted in one.", "",
+           head, "|---" * (len(tg) + 4) + "|"]  # fmt: skip
+    used = False
+    for name in names:
+        vals = [r.get(name) for r in rows]
+        if not all(isinstance(v, int | float) and not isinstance(v, bool) for v in vals):
+            continue
+        v = np.array(vals, float)
+        lo, hi = float(v.min()), float(v.max())
+        if not hi > lo:
+            continue
+        used = True
+        edges = np.linspace(lo, hi, bins + 1)
+        idx = np.minimum(((v - lo) / (hi - lo) * bins).astype(int), bins - 1)
+        for b in range(bins):
+            part = [r for r, i in zip(rows, idx, strict=True) if i == b]
+            cells = []
+            for key, target, sense in tg:
+                ok = [r for r in part if r.get("status") == "ok" and math.isfinite(_value(r, key))]
+                n = sum(
+                    bool(_value(r, key)) if sense == "true" else _value(r, key) <= float(target)
+                    for r in ok
+                )
+                cells.append(str(n))
+            span = f"{edges[b]:.4g} – {edges[b + 1]:.4g}"
+            every = sum(meets(r, task) for r in part)
+            out.append(f"| `{name[2:]}` | {span} | {len(part)} | {' | '.join(cells)} | {every} |")
+    return out + [""] if used else []
+
+
 def write_report(spec: SweepSpec, rows: list[dict], out: Path, study_db: Path | None = None,
                  worst_n: int = 5) -> Path:  # fmt: skip
     """``out/report.md`` and its figures, from the table's rows."""
@@ -233,6 +268,7 @@ def write_report(spec: SweepSpec, rows: list[dict], out: Path, study_db: Path | 
                 lines.append(f"| {r['case_id']} | {int(r['seed'])} | {_fmt(_value(r, key))} | "
                              f"{_params_text(r)} | `{r.get('rerun', '')}` |")  # fmt: skip
             lines.append("")
+        lines += _by_parameter(rows, task)
     if failed:
         lines += ["## Failed runs", "", "| case | seed | error |", "|---|---|---|"]
         for r in failed:

@@ -15,11 +15,11 @@ import traceback
 from collections.abc import Mapping
 from dataclasses import fields, replace
 from functools import lru_cache
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from visforce_bringup.compare import COLUMNS
 from visforce_bringup.sweep_spec import (
     Case,
     SpecError,
@@ -29,18 +29,9 @@ from visforce_bringup.sweep_spec import (
     split_params,
 )
 
-# metrics each row carries as columns (the episode's own dict is kept whole in `metrics`)
-CONSTRAINED_METRICS = (
-    "first_contact_s",
-    "touchdown_peak_force_N",
-    "separations",
-    "contact_lost_steps",
-    "force_rms_error_N",
-    "force_max_abs_error_N",
-    "image_rms_error_px",
-    "image_max_error_px",
-    "torque_saturated_fraction",
-)
+# metrics each row carries as columns (the episode's own dict is kept whole in `metrics`):
+# paper 1's are make compare's columns
+CONSTRAINED_METRICS = tuple(key for key, _, _ in COLUMNS)
 SERVO_METRICS = (
     "converged",
     "time_to_converge_s",
@@ -248,16 +239,6 @@ def graph_params(task: str, case: Case) -> tuple[dict[str, dict], list[str]]:
             out["/eih/servo"] = {"ros__parameters": jsonable(servo)}
         left += [f"episode.{k}" for k in groups.get("episode", {})]
     return out, left
-
-
-def is_number(v: Any) -> bool:
-    return isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(float(v))
-
-
-def default_config_dir() -> Path:
-    from visforce_bringup.episode import default_task_file
-
-    return default_task_file().parents[1]
 
 
 #: metrics that measure this machine's speed, not the episode: left out of determinism checks
