@@ -5,6 +5,7 @@ an interrupted sweep resumes from its table; a study runs on the cluster and res
 from __future__ import annotations
 
 import json
+import os
 from pathlib import Path
 
 import pytest
@@ -65,11 +66,8 @@ def test_serial_one_worker_and_two_workers_give_identical_metrics(tmp_path):
         assert tables[workers].keys() == serial.keys()
         for k in serial:
             assert same_metrics(serial[k], tables[workers][k]), (workers, k)
-    pids = {r["worker"] for r in tables[2].values()}
-    assert len({p.split(":")[1] for p in pids}) >= 1
-    assert all(
-        r["worker"].split(":")[1] != str(__import__("os").getpid()) for r in tables[1].values()
-    )  # fmt: skip  (the cases ran in the workers)
+    for workers in (1, 2):  # the cases ran in the workers, not in this process
+        assert all(r["worker"].split(":")[1] != str(os.getpid()) for r in tables[workers].values())
 
 
 @pytest.mark.timeout(300)

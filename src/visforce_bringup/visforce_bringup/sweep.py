@@ -274,7 +274,6 @@ def run_cases(
     cases: Iterable[Case],
     journal: Journal,
     progress: Progress,
-    on_row: Callable[[Case, dict], None] | None = None,
 ) -> None:
     """Run ``cases`` on ``engine``, at most twice its workers in flight, journalling each row
     as it finishes."""
@@ -283,11 +282,9 @@ def run_cases(
     while todo or engine.pending:
         while todo and engine.pending < limit:
             engine.submit(todo.pop(0))
-        for case, row in engine.done():
+        for _case, row in engine.done():
             journal.add(row)
             progress.update(row)
-            if on_row is not None:
-                on_row(case, row)
             break  # refill before waiting again
 
 

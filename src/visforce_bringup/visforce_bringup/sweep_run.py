@@ -80,17 +80,26 @@ def constrained_episode(case: Case) -> Any:
     controller = ControllerConfig.from_params(ctrl) if ctrl != tuned.to_params() else tuned
     station: dict[str, Any] = {}
     if "sim" in groups:
-        base4 = {
-            "initial_q": list(ep.initial_q),
-            "lugre.enabled": ep.lugre,
-            "jr3.noise_enabled": ep.jr3_noise,
-            "payload_kg": ep.payload_kg,
-        }
+        base4 = _station_base(ep)
         nominal = StationConfig.from_dict(base4).to_params()
         applied = apply_values(nominal, groups["sim"], "sim")
         station = {k: v for k, v in applied.items() if v != nominal[k]}
         StationConfig.from_dict({**base4, **station})  # validates, naming the key
     return replace(ep, controller=controller, station=station)
+
+
+#: EpisodeConfig fields that set the plant (the rest are the episode's own: duration, vision)
+STATION_FIELDS = ("initial_q", "lugre", "jr3_noise", "payload_kg")
+
+
+def _station_base(ep: Any) -> dict[str, Any]:
+    """The StationConfig keys an EpisodeConfig's own fields set (``STATION_FIELDS``)."""
+    return {
+        "initial_q": list(ep.initial_q),
+        "lugre.enabled": ep.lugre,
+        "jr3.noise_enabled": ep.jr3_noise,
+        "payload_kg": ep.payload_kg,
+    }
 
 
 def servo_episode(case: Case) -> Any:
@@ -220,15 +229,20 @@ def graph_params(task: str, case: Case) -> tuple[dict[str, dict], list[str]]:
         ctrl = {k: v for k, v in ep.controller.to_params().items() if v != tuned[k]}
         if ctrl:
             out["controller"] = {"ros__parameters": jsonable(ctrl)}
-        if ep.station:
-            out["sim"] = {"ros__parameters": jsonable(dict(ep.station))}
-        for k in groups.get("episode", {}):
-            if k.split("[")[0] == "payload_kg":
-                out.setdefault("sim", {"ros__parameters": {}})["ros__parameters"][
-                    "payload_kg"
-                ] = ep.payload_kg
-            else:
-                left.append(f"episode.{k}")
+        # the plant the episode ran against, as it differs from the graph's (config/sim.yaml)
+        from visforce_runtime.spec import read_params_file
+        from visforce_sim.station import StationConfig
+
+        plant = StationConfig.from_dict({**_station_base(ep), **ep.station}).to_params()
+        from visforce_bringup.episode import default_task_file
+
+        graph_file = read_params_file(default_task_file().parents[1] / "sim.yaml", "sim")
+        graph = StationConfig.from_params(graph_file, strict=False).to_params()
+        sim = {k: v for k, v in plant.items() if v != graph[k]}
+        if sim:
+            out["sim"] = {"ros__parameters": jsonable(sim)}
+        left += [f"episode.{k}" for k in groups.get("episode", {})
+                 if k.split("[")[0] not in STATION_FIELDS]  # fmt: skip
     else:
         ep = servo_episode(case)
         if ep.station:

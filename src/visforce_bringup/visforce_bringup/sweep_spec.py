@@ -58,7 +58,6 @@ from __future__ import annotations
 
 import hashlib
 import itertools
-import json
 import math
 import re
 from collections.abc import Mapping
@@ -444,10 +443,6 @@ def jsonable(v: Any) -> Any:
     if isinstance(v, dict):
         return {str(k): jsonable(x) for k, x in v.items()}
     return v
-
-
-def params_json(params: Mapping[str, Any]) -> str:
-    return json.dumps(jsonable(dict(params)), sort_keys=True)
 
 
 def _study(d: Any, task: str) -> Study:
